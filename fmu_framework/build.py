@@ -1,0 +1,188 @@
+"""Assembling an FMU from a model class: the packed sources, the XML, the binaries.
+
+The layout of an FMU built here::
+
+    modelDescription.xml              pythonfmu's XML completed (model_description.py)
+    binaries/linux64/<Model>.so       the status layer (native/status_layer.c), which loads
+    binaries/linux64/pythonfmu-export.so   pythonfmu's own export library
+    binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows
+    resources/slavemodule.txt         "<unique>_entry", the module pythonfmu imports
+    resources/<unique>_entry.py       defines the model class as a subclass of the packed one
+                                      (pythonfmu looks for the class in this file itself)
+    resources/<unique>/...            the model's package, crane/, the runtime of
+                                      fmu_framework/ and pythonfmu's runtime modules
+
+``<unique>`` is the model identifier with a hash of everything packed, so two FMUs, or two
+builds of one FMU, never share a Python module name in one process (pythonfmu issue 228). The
+packed modules import the project's packages by absolute names in the source tree; the build
+rewrites exactly those imports to relative ones. pythonfmu's FmuBuilder is not used because it
+packs modules under their own names and ships its export library as the model binary.
+
+The status layer is compiled with Zig's C compiler (the ``ziglang`` package), which
+cross-compiles for every platform from any host, so the build needs no system toolchain.
+"""
+import ast
+import hashlib
+import importlib
+import importlib.metadata
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import fmpy
+import pythonfmu
+
+from .model_description import model_description
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+NATIVE_SOURCE = Path(__file__).resolve().parent / "native" / "status_layer.c"
+PYTHONFMU_BINARIES = Path(pythonfmu.__file__).resolve().parent / "resources" / "binaries"
+FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
+
+#: the project's packages, whose absolute imports are made relative when packed
+PROJECT_PACKAGES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "pythonfmu")
+#: the runtime part of the framework and of pythonfmu (build-time modules stay out of FMUs)
+FRAMEWORK_RUNTIME = ("__init__.py", "units.py", "variables.py", "model.py")
+PYTHONFMU_RUNTIME = ("fmi2slave.py", "enums.py", "variables.py", "logmsg.py", "default_experiment.py",
+                     "_version.py")
+
+#: FMI platform -> (Zig target, library suffix, extra flags, pythonfmu's library name)
+PLATFORMS = {
+    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl"], "libpythonfmu-export.so"),
+    "win64": ("x86_64-windows-gnu", ".dll", [], "pythonfmu-export.dll"),
+}
+INNER_LIBRARY = "pythonfmu-export"
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built; the message says which file and why."""
+
+
+def project_version():
+    """The installed project's version, written into every modelDescription."""
+    try:
+        return importlib.metadata.version("gantry-crane-fmus")
+    except importlib.metadata.PackageNotFoundError:
+        return "0.0.0+source"
+
+
+def relocate_imports(source, depth, filename):
+    """Rewrite ``from <project package>... import`` into a relative import ``depth`` levels up."""
+    tree = ast.parse(source, filename)
+    lines = source.splitlines(keepends=True)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.split(".")[0] in PROJECT_PACKAGES:
+                    raise BuildError(f"{filename}:{node.lineno}: 'import {alias.name}' cannot be packed; "
+                                     f"write 'from {alias.name.rpartition('.')[0] or alias.name} import ...'")
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module.split(".")[0] in PROJECT_PACKAGES:
+            line = lines[node.lineno - 1]
+            pattern = rf"^(\s*from\s+){re.escape(node.module)}\b"
+            lines[node.lineno - 1], count = re.subn(pattern, rf"\g<1>{'.' * depth}{node.module}", line)
+            if count != 1:
+                raise BuildError(f"{filename}:{node.lineno}: cannot rewrite the import of {node.module}")
+    return "".join(lines)
+
+
+def packed_sources(model_module):
+    """{path inside the unique package: source text} for one model module, e.g. 'fmu_plant.crane_plant'."""
+    package = model_module.split(".")[0]
+    files = {}
+    for folder, names in ((PROJECT_ROOT / "crane", None), (PROJECT_ROOT / "fmu_framework", FRAMEWORK_RUNTIME),
+                          (PROJECT_ROOT / package, None)):
+        for path in sorted(folder.glob("*.py")):
+            if names is None or path.name in names:
+                files[f"{folder.name}/{path.name}"] = path.read_text(encoding="utf-8")
+    pythonfmu_dir = Path(pythonfmu.__file__).resolve().parent
+    for name in PYTHONFMU_RUNTIME:
+        files[f"pythonfmu/{name}"] = (pythonfmu_dir / name).read_text(encoding="utf-8")
+    files["pythonfmu/__init__.py"] = '"""pythonfmu\'s runtime modules (MIT licence), packed by the build."""\n'
+    files["__init__.py"] = ""
+    return {path: relocate_imports(text, path.count("/") + 1, path) for path, text in files.items()}
+
+
+def entry_module(unique, model_module, class_name):
+    """The source of the module pythonfmu imports: the model class, defined in this very file."""
+    package, _, module = model_module.rpartition(".")
+    return (f'"""Entry module of the {class_name} FMU, written by the build."""\n'
+            f"from {unique}.{package} import {module} as _packed\n\n\n"
+            f"class {class_name}(_packed.{class_name}):\n"
+            f"    __doc__ = _packed.{class_name}.__doc__\n")
+
+
+def compile_status_layer(platform, destination):
+    """Compile native/status_layer.c for an FMI platform into ``destination`` (a file path)."""
+    target, _, flags, _ = PLATFORMS[platform]
+    with tempfile.TemporaryDirectory(prefix="status_layer_") as scratch:
+        output = Path(scratch) / destination.name
+        command = [sys.executable, "-m", "ziglang", "cc", "-target", target, "-shared", "-O2", "-Wall",
+                   "-Wextra", "-Werror", f"-I{FMI_HEADERS}", "-o", str(output), str(NATIVE_SOURCE), *flags]
+        result = subprocess.run(command, capture_output=True, text=True)
+        if result.returncode != 0:
+            raise BuildError(f"compiling the status layer for {platform} failed:\n{' '.join(command)}\n"
+                             f"{result.stdout}{result.stderr}")
+        destination.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(output, destination)
+
+
+def status_layer(platform, cache):
+    """The compiled status layer for a platform, compiled once per source version into ``cache``."""
+    digest = hashlib.sha256(NATIVE_SOURCE.read_bytes() + platform.encode()).hexdigest()[:16]
+    path = cache / f"status_layer-{platform}-{digest}{PLATFORMS[platform][1]}"
+    if not path.exists():
+        compile_status_layer(platform, path)
+    return path
+
+
+def build_fmu(model_module, class_name, out_dir, log=print):
+    """Build one FMU into ``out_dir``; returns its path.
+
+    Parameters
+    ----------
+    model_module : str
+        The module that defines the model class, e.g. "fmu_plant.crane_plant".
+    class_name : str
+        The model class; also the FMU's model identifier and file name.
+    out_dir : path
+        Folder for the FMU; the compiled status layers are cached in its ``.native`` subfolder.
+    log : callable
+        Receives one line per stage.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    model_class = getattr(importlib.import_module(model_module), class_name)
+    sources = packed_sources(model_module)
+    digest = hashlib.sha256()
+    for path in sorted(sources):
+        digest.update(path.encode() + b"\0" + sources[path].encode() + b"\0")
+    digest.update(NATIVE_SOURCE.read_bytes())
+    unique = f"{class_name.lower()}_{digest.hexdigest()[:10]}"
+    xml = model_description(model_class, digest.hexdigest(), project_version())
+
+    layers = {}
+    for platform in PLATFORMS:
+        log(f"  {class_name}: status layer for {platform}")
+        layers[platform] = status_layer(platform, out_dir / ".native")
+
+    fmu_path = out_dir / f"{class_name}.fmu"
+    partial = fmu_path.with_suffix(".fmu.part")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
+        fmu.writestr("modelDescription.xml", xml)
+        for platform, (_, suffix, _, inner_name) in PLATFORMS.items():
+            fmu.write(layers[platform], f"binaries/{platform}/{class_name}{suffix}")
+            fmu.write(PYTHONFMU_BINARIES / platform / inner_name, f"binaries/{platform}/{INNER_LIBRARY}{suffix}")
+        fmu.writestr("resources/slavemodule.txt", f"{unique}_entry")
+        fmu.writestr(f"resources/{unique}_entry.py", entry_module(unique, model_module, class_name))
+        for path in sorted(sources):
+            fmu.writestr(f"resources/{unique}/{path}", sources[path])
+        readme = PROJECT_ROOT / model_module.split(".")[0] / "README.md"
+        if readme.exists():
+            fmu.write(readme, "documentation/README.md")
+    partial.replace(fmu_path)  # never leave a half-written FMU under the final name
+    log(f"  {class_name}: {fmu_path}")
+    return fmu_path

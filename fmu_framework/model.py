@@ -1,0 +1,182 @@
+"""The base class of the project's FMUs: pythonfmu's slave with every call checked.
+
+A model subclass declares ``VARIABLES`` (see ``variables.Variable``) and implements
+``compute_outputs`` and, if it has dynamics, ``start`` and ``step``. This class does the FMI
+side once for all models: it registers the variables with pythonfmu, checks each value the
+importer sets (type, causality, the mode of the call sequence, finiteness, the declared range)
+and refuses a bad one with a log line at status error, which the native status layer turns
+into fmi2Error. A step that cannot be computed is answered with fmi2Discard.
+"""
+import math
+
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+from pythonfmu.fmi2slave import Fmi2Slave
+from pythonfmu.variables import Boolean, Integer, Real
+
+#: the FMI type through which each kind is read and written
+_FMI_TYPE = {"Real": "Real", "Boolean": "Boolean", "Enumeration": "Integer"}
+_PYTHONFMU_CLASS = {"Real": Real, "Boolean": Boolean, "Enumeration": Integer}
+
+#: modes of the FMI 2.0 co-simulation state machine in which each variability may be set
+_SETTABLE = {
+    "fixed": ("instantiated", "initialization"),
+    "tunable": ("instantiated", "initialization", "step"),
+    "continuous": ("instantiated", "initialization", "step"),
+    "discrete": ("instantiated", "initialization", "step"),
+}
+
+
+class Refused(ValueError):
+    """An importer's call or value that the model refuses (answered with fmi2Error)."""
+
+
+class StepFailed(ArithmeticError):
+    """A step that cannot be computed (answered with fmi2Discard)."""
+
+
+class Model(Fmi2Slave):
+    """pythonfmu slave driven by a ``VARIABLES`` declaration."""
+
+    VARIABLES = ()
+    STEP_SIZE = 0.005  # the paper's control period [s], the DefaultExperiment's step
+    STOP_TIME = 20.0   # the paper's run length [s]
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=self.STOP_TIME,
+                                                    step_size=self.STEP_SIZE)
+        self.mode = "instantiated"
+        self._by_reference = {}
+        self._stale = True
+        for variable in self.VARIABLES:
+            if variable.causality != "output":
+                setattr(self, variable.name, variable.start)
+            else:
+                setattr(self, variable.name, 0.0 if variable.kind == "Real" else variable.start)
+            fmi_variable = _PYTHONFMU_CLASS[variable.kind](
+                variable.name,
+                causality=Fmi2Causality[variable.causality],
+                variability=Fmi2Variability[variable.variability],
+                description=variable.description,
+            )
+            self.register_variable(fmi_variable)
+            self._by_reference[fmi_variable.value_reference] = variable
+
+    # --- what a model implements -------------------------------------------------------------
+    def compute_outputs(self):
+        """Set every output attribute from the current inputs, parameters and state."""
+        raise NotImplementedError
+
+    def start(self):
+        """Called when initialization ends: take the initial state from the parameters."""
+
+    def step(self, current_time, step_size):
+        """Advance the model over [current_time, current_time + step_size] (raise StepFailed)."""
+
+    # --- the FMI side -------------------------------------------------------------------------
+    def refuse(self, message):
+        """Log a refusal; the status layer answers the current call with fmi2Error."""
+        self.log(f"{self.modelName} '{self.instance_name}': {message}", status=Fmi2Status.error)
+
+    def enter_initialization_mode(self):
+        self.mode = "initialization"
+
+    def exit_initialization_mode(self):
+        try:
+            self.start()
+        except Refused as refusal:
+            self.refuse(str(refusal))
+        self.mode = "step"
+        self._stale = True
+
+    def terminate(self):
+        self.mode = "terminated"
+
+    def do_step(self, current_time, step_size):
+        if self.mode != "step":
+            self.refuse(f"fmi2DoStep called in {self.mode} mode; it is allowed only after "
+                        "fmi2ExitInitializationMode and before fmi2Terminate")
+            return True
+        if not (math.isfinite(step_size) and step_size > 0.0 and math.isfinite(current_time)):
+            self.refuse(f"fmi2DoStep at t = {current_time!r} s with step {step_size!r} s refused: "
+                        "the step must be a finite number > 0 s")
+            return True
+        try:
+            self.step(current_time, step_size)
+        except StepFailed as failure:
+            self.log(f"{self.modelName} '{self.instance_name}': step from t = {current_time:.6g} s "
+                     f"over {step_size:g} s cannot be computed: {failure}", status=Fmi2Status.discard)
+            return False
+        except Refused as refusal:
+            self.refuse(str(refusal))
+        self._stale = True
+        return True
+
+    def _variable(self, reference, fmi_type):
+        variable = self._by_reference.get(reference)
+        if variable is None:
+            raise Refused(f"value reference {reference} is unknown; this model has 0 to "
+                          f"{len(self._by_reference) - 1}")
+        if _FMI_TYPE[variable.kind] != fmi_type:
+            raise Refused(f"{variable.name} (value reference {reference}) is of type "
+                          f"{_FMI_TYPE[variable.kind]}, not {fmi_type}")
+        return variable
+
+    def _read(self, references, fmi_type, convert):
+        if self._stale:
+            self.compute_outputs()
+            self._stale = False
+        values = []
+        for reference in references:
+            try:
+                variable = self._variable(reference, fmi_type)
+            except Refused as refusal:
+                self.refuse(f"fmi2Get{fmi_type}: {refusal}")
+                values.append(convert(0))
+                continue
+            value = getattr(self, variable.name)
+            if variable.kind == "Enumeration":
+                value = variable.items.index(value) + 1
+            values.append(convert(value))
+        return values
+
+    def _write(self, references, values, fmi_type, convert):
+        for reference, value in zip(references, values):
+            try:
+                variable = self._variable(reference, fmi_type)
+                if variable.causality == "output":
+                    raise Refused(f"{variable.name} is an output; it cannot be set")
+                if self.mode not in _SETTABLE[variable.variability]:
+                    raise Refused(f"{variable.name} is a {variable.variability} {variable.causality}; "
+                                  f"it can be set in {' or '.join(_SETTABLE[variable.variability])} "
+                                  f"mode, not in {self.mode} mode")
+                value = convert(value)
+                problem = variable.problem(value)
+                if problem:
+                    raise Refused(problem)
+            except Refused as refusal:
+                self.refuse(f"fmi2Set{fmi_type}: {refusal}")
+                continue
+            if variable.kind == "Enumeration":
+                value = variable.items[value - 1]
+            setattr(self, variable.name, value)
+            self._stale = True
+
+    def get_real(self, vrs):
+        return self._read(vrs, "Real", float)
+
+    def get_integer(self, vrs):
+        return self._read(vrs, "Integer", int)
+
+    def get_boolean(self, vrs):
+        return self._read(vrs, "Boolean", bool)
+
+    def set_real(self, vrs, values):
+        self._write(vrs, values, "Real", float)
+
+    def set_integer(self, vrs, values):
+        self._write(vrs, values, "Integer", int)
+
+    def set_boolean(self, vrs, values):
+        self._write(vrs, values, "Boolean", bool)

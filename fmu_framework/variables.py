@@ -1,0 +1,86 @@
+"""What a model declares about each of its variables, once, for the runtime and the XML alike."""
+import math
+from dataclasses import dataclass
+
+from .units import UNITS
+
+CAUSALITIES = ("parameter", "input", "output")
+KINDS = ("Real", "Boolean", "Enumeration")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI variable of a model.
+
+    Parameters
+    ----------
+    name : str
+        The name in the paper's terms (``k_p``, ``F_a``).
+    causality : str
+        "parameter", "input" or "output".
+    description : str
+        One line for importing tools; a refusal message quotes it.
+    start : float, bool or str
+        Start value; for an Enumeration the item name.
+    unit : str
+        A key of ``units.UNITS``; "" for Boolean and Enumeration variables.
+    min, max : float
+        The valid range (inclusive), declared in the XML and enforced at every set.
+    variability : str
+        "fixed" (settable before fmi2ExitInitializationMode only), "tunable" or "continuous";
+        by default "fixed" for parameters and "continuous" for inputs and outputs.
+    kind : str
+        "Real", "Boolean" or "Enumeration".
+    items : tuple of str
+        The item names of an Enumeration, valued 1, 2, ...
+    depends_on : tuple of str
+        For an output: the inputs it depends on directly (its feed-through).
+    """
+
+    name: str
+    causality: str
+    description: str
+    start: object = 0.0
+    unit: str = "1"
+    min: float = -math.inf
+    max: float = math.inf
+    variability: str = ""
+    kind: str = "Real"
+    items: tuple = ()
+    depends_on: tuple = ()
+
+    def __post_init__(self):
+        if self.causality not in CAUSALITIES:
+            raise ValueError(f"{self.name}: causality {self.causality!r} is not one of {CAUSALITIES}")
+        if self.kind not in KINDS:
+            raise ValueError(f"{self.name}: kind {self.kind!r} is not one of {KINDS}")
+        if self.kind == "Real" and self.unit not in UNITS:
+            raise ValueError(f"{self.name}: unit {self.unit!r} is not declared in units.UNITS")
+        if self.kind == "Enumeration" and self.start not in self.items:
+            raise ValueError(f"{self.name}: start {self.start!r} is not one of {self.items}")
+        if not self.variability:
+            default = "fixed" if self.causality == "parameter" else "continuous"
+            object.__setattr__(self, "variability", default)
+        if self.kind != "Real" and self.variability == "continuous":
+            object.__setattr__(self, "variability", "discrete")
+
+    def allowed(self):
+        """The allowed values in words, for refusal messages."""
+        if self.kind == "Enumeration":
+            return "one of " + ", ".join(f"{i + 1} ({name})" for i, name in enumerate(self.items))
+        if self.kind == "Boolean":
+            return "true or false"
+        unit = "" if self.unit == "1" else f" {self.unit}"
+        if math.isinf(self.min) and math.isinf(self.max):
+            return "a finite number" + (f" in {self.unit}" if unit else "")
+        return f"a finite number in [{self.min:g}, {self.max:g}]{unit}"
+
+    def problem(self, value):
+        """Why ``value`` is not valid for this variable, or None when it is."""
+        if self.kind == "Real":
+            if not (math.isfinite(value) and self.min <= value <= self.max):
+                return f"{self.name} = {value!r} refused: {self.description} must be {self.allowed()}"
+        elif self.kind == "Enumeration":
+            if not 1 <= value <= len(self.items):
+                return f"{self.name} = {value!r} refused: {self.description} must be {self.allowed()}"
+        return None

@@ -1,0 +1,65 @@
+"""CranePlant: the gantry crane with friction, equations (5), (6) and (4), as an FMU.
+
+A thin adapter: the physics is ``crane.plant.state_derivative``, the integration
+``crane.integrate.advance``; the FMI side is ``fmu_framework.model.Model``.
+"""
+import math
+
+from crane import contract, integrate, plant
+from crane.friction import friction_force
+from fmu_framework import model
+from fmu_framework.variables import Variable
+
+#: bound on the sub-steps of one communication step; beyond it the step is discarded
+MAX_SUBSTEPS = 20000
+
+
+class CranePlant(model.Model):
+    """Gantry crane (cart and pendulum load) with bridge friction."""
+
+    description = ("Gantry crane with bridge friction, equations (5), (6) and (4) of Fang et al., "
+                   "integrated with adaptive Dormand-Prince 5(4) sub-steps inside each step")
+    VARIABLES = (
+        contract.actuator_force("input"),
+        Variable("theta_dist", "input",
+                 "swing disturbance (scenario G3): a displacement of the real load; each change of "
+                 "theta_dist is added to the swing angle at the start of the next step", 0.0, "rad"),
+        *(contract.measurement(name, "output") for name in contract.MEASUREMENT_NAMES),
+        Variable("F_r", "output", "friction force of (4) at the current cart velocity (diagnostic)", 0.0, "N"),
+        *contract.crane_model("TESTBED"),
+        *contract.friction_model("TESTBED"),
+        Variable("x0", "parameter", "initial cart position", 0.0, "m", -1e4, 1e4),
+        Variable("x_dot0", "parameter", "initial cart velocity", 0.0, "m/s", -100.0, 100.0),
+        Variable("theta0", "parameter", "initial swing angle", 0.0, "rad", -contract.ANGLE_LIMIT, contract.ANGLE_LIMIT),
+        Variable("theta_dot0", "parameter", "initial swing rate", 0.0, "rad/s", -100.0, 100.0),
+        Variable("rel_tol", "parameter",
+                 "local error tolerance of the sub-steps (relative, and absolute in SI units)", 1e-10, "1",
+                 1e-14, 1e-3),
+    )
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.start()
+
+    def start(self):
+        self.state = (self.x0, self.x_dot0, self.theta0, self.theta_dot0)
+        self.theta_dist_applied = 0.0
+
+    def compute_outputs(self):
+        self.x, self.x_dot, self.theta, self.theta_dot = self.state
+        self.F_r = friction_force(self.x_dot, self.F_r0, self.epsilon, self.k_r)
+
+    def step(self, current_time, step_size):
+        x, x_dot, theta, theta_dot = self.state
+        theta += self.theta_dist - self.theta_dist_applied
+        args = (self.F_a, self.M, self.m, self.l, self.g, self.F_r0, self.epsilon, self.k_r)
+        try:
+            state, _ = integrate.advance(lambda y: plant.state_derivative(y, *args),
+                                         (x, x_dot, theta, theta_dot), step_size,
+                                         self.rel_tol, self.rel_tol, MAX_SUBSTEPS)
+        except integrate.IntegrationFailure as failure:
+            raise model.StepFailed(f"{failure} (F_a = {self.F_a:g} N, state {self.state})") from None
+        if not all(map(math.isfinite, state)):
+            raise model.StepFailed(f"the state became non-finite: {state}")
+        self.state = state
+        self.theta_dist_applied = self.theta_dist
