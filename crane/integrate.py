@@ -68,7 +68,7 @@ def advance(f, y, H, rtol, atol, max_substeps):
             e = h * sum(_E[i] * k[i][j] for i in range(7))
             scale = atol + rtol * max(abs(y[j]), abs(y_new[j]))
             err = max(err, abs(e) / scale)
-        if not math.isfinite(err):
+        if not (math.isfinite(err) and all(map(math.isfinite, y_new)) and all(map(math.isfinite, k[6]))):
             raise IntegrationFailure(f"the state became non-finite at t = {t:.6g} s into the step")
         if err <= 1.0:
             t += h

@@ -1,0 +1,68 @@
+"""A co-simulation FMU instance for tests: fmpy's FMU2Slave with its log captured and the
+status of each call returned instead of raised."""
+import ctypes
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+class Instance:
+    """One instance of an FMU, with ``log`` the list of (status, category, message) received."""
+
+    def __init__(self, fmu_path, name="instance", logging_on=False, unzip_dir=None):
+        self.description = read_model_description(fmu_path)
+        self.unzip_dir = unzip_dir or extract(fmu_path)
+        self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
+        self.variables = {v.name: v for v in self.description.modelVariables}
+        self.log = []
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+        self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.unzip_dir,
+                               modelIdentifier=self.description.coSimulation.modelIdentifier,
+                               instanceName=name)
+        self.slave.instantiate(loggingOn=logging_on, callbacks=self.callbacks)
+
+    def _logger(self, env, name, status, category, message):
+        self.log.append((status, (category or b"").decode(), message.decode()))
+
+    def call(self, function, *args):
+        """Call a method of FMU2Slave; returns (status, result)."""
+        try:
+            return OK, getattr(self.slave, function)(*args)
+        except FMICallException as failure:
+            return failure.status, None
+
+    def set(self, **values):
+        """Set values by name (Real, Boolean, or Enumeration as int); returns the worst status."""
+        worst = OK
+        for name, value in values.items():
+            kind = self.variables[name].type
+            setter = {"Real": "setReal", "Boolean": "setBoolean", "Enumeration": "setInteger",
+                      "Integer": "setInteger"}[kind]
+            status, _ = self.call(setter, [self.vr[name]], [value])
+            worst = max(worst, status)
+        return worst
+
+    def get(self, *names):
+        values = [self.slave.getReal([self.vr[name]])[0] for name in names]
+        return values[0] if len(values) == 1 else values
+
+    def initialize(self, start_time=0.0, **values):
+        self.slave.setupExperiment(startTime=start_time)
+        self.set(**values)
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+
+    def free(self):
+        self.slave.terminate()
+        self.slave.freeInstance()
