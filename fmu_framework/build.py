@@ -8,7 +8,8 @@ The layout of an FMU built here::
     binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows
     resources/slavemodule.txt         "<unique>_entry", the module pythonfmu imports
     resources/<unique>_entry.py       defines the model class as a subclass of the packed one
-                                      (pythonfmu looks for the class in this file itself)
+                                      (pythonfmu looks for the class in this file itself, and
+                                      this file works around pythonfmu issue 228)
     resources/<unique>/...            the model's package, crane/, the runtime of
                                       fmu_framework/ and pythonfmu's runtime modules
 
@@ -107,9 +108,17 @@ def packed_sources(model_module):
 
 
 def entry_module(unique, model_module, class_name):
-    """The source of the module pythonfmu imports: the model class, defined in this very file."""
+    """The source of the module pythonfmu imports: the model class, defined in this very file.
+
+    pythonfmu 0.7 finds the class by running this file's source again at every instantiation
+    with the module's globals, and then releases one reference to those globals that it never
+    took. After a few instances the module's namespace is freed, and the next instance fails
+    (pythonfmu issue 228) or the process crashes. The first statement keeps one reference per
+    run, which balances that release; it costs one list entry per instantiation.
+    """
     package, _, module = model_module.rpartition(".")
-    return (f'"""Entry module of the {class_name} FMU, written by the build."""\n'
+    return (f'"""Entry module of the {class_name} FMU, written by the build (see build.entry_module)."""\n'
+            "globals().setdefault('_references_released_by_pythonfmu', []).append(globals())\n"
             f"from {unique}.{package} import {module} as _packed\n\n\n"
             f"class {class_name}(_packed.{class_name}):\n"
             f"    __doc__ = _packed.{class_name}.__doc__\n")
