@@ -112,13 +112,16 @@ def entry_module(unique, model_module, class_name):
 
     pythonfmu 0.7 finds the class by running this file's source again at every instantiation
     with the module's globals, and then releases one reference to those globals that it never
-    took. After a few instances the module's namespace is freed, and the next instance fails
-    (pythonfmu issue 228) or the process crashes. The first statement keeps one reference per
-    run, which balances that release; it costs one list entry per instantiation.
+    took (``Py_DECREF`` of the borrowed ``PyModule_GetDict``). After a few instances the
+    module's namespace is freed, and the next instance fails or the process crashes (pythonfmu
+    issue 228). The first statements take one reference per run, which balances that release.
+    It must be a bare reference count, not a container holding the namespace: the garbage
+    collector would see more holders than references and free live objects.
     """
     package, _, module = model_module.rpartition(".")
     return (f'"""Entry module of the {class_name} FMU, written by the build (see build.entry_module)."""\n'
-            "globals().setdefault('_references_released_by_pythonfmu', []).append(globals())\n"
+            "import ctypes as _ctypes\n"
+            "_ctypes.pythonapi.Py_IncRef(_ctypes.py_object(globals()))\n"
             f"from {unique}.{package} import {module} as _packed\n\n\n"
             f"class {class_name}(_packed.{class_name}):\n"
             f"    __doc__ = _packed.{class_name}.__doc__\n")
