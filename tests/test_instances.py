@@ -1,5 +1,7 @@
 """Instances in one process: the three FMUs together in a closed loop, two instances of one FMU
 independent of each other, 200 instantiate/free cycles, and no shared module names."""
+import subprocess
+import sys
 import zipfile
 
 import numpy as np
@@ -96,3 +98,16 @@ def test_no_two_fmus_share_a_module_name(fmus):
     for i, first in enumerate(models):
         for second in models[i + 1:]:
             assert not tops[first] & tops[second]
+
+
+def test_fmus_instantiated_again_and_again_in_one_process(fmus):
+    """pythonfmu issue 228: a pythonfmu FMU loaded again in the same process fails in findClass,
+    or the process crashes later. In a subprocess, so that a crash at exit is seen too."""
+    script = ("import sys\nfrom fmpy import simulate_fmu\n"
+              "for i in range(60):\n"
+              "    for path in sys.argv[1:]:\n"
+              "        simulate_fmu(path, stop_time=0.01)\n"
+              "print('done')\n")
+    result = subprocess.run([sys.executable, "-c", script, *map(str, fmus.values())], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.strip() == "done"
