@@ -1,0 +1,83 @@
+"""``crane-cosim``: the command line over the cosim library (argument parsing only)."""
+import argparse
+import sys
+from pathlib import Path
+
+from . import project_fmus, runner, scenario
+from .master import ALGORITHMS
+from .system import ConfigurationError
+
+RESULTS = Path.cwd() / "results"
+
+
+def _load_system(args):
+    if args.system:
+        from . import ssp
+        return ssp.read(args.system), Path(args.system).parent
+    if not args.scenario:
+        raise ConfigurationError(["name a SCENARIO (crane-cosim list) or --system FILE.ssp"])
+    system = scenario.load(args.scenario, project_fmus.resolve)
+    return system, scenario.SCENARIOS
+
+
+def _apply_overrides(system, args):
+    for assignment in args.set or []:
+        system.set(assignment)
+    if args.stop_time is not None:
+        system.stop_time = args.stop_time
+    if args.step is not None:
+        system.step = args.step
+
+
+def _progress(fraction):
+    print(f"\r  {fraction:4.0%} done", end="", file=sys.stderr, flush=True)
+
+
+def command_list(args):
+    for name in scenario.names():
+        print(f"{name:18} {scenario.load(name).description}")
+    return 0
+
+
+def command_run(args):
+    system, base_dir = _load_system(args)
+    _apply_overrides(system, args)
+    out = args.out or RESULTS / system.name
+    print(f"{system.name}: {system.description}")
+
+    summary = runner.run(system, out, args.algorithm, base_dir, progress=_progress if sys.stderr.isatty() else None)
+    if sys.stderr.isatty():
+        print("\r" + " " * 12 + "\r", end="", file=sys.stderr)
+    if summary:
+        for key, value in summary.items():
+            print(f"  {key:14} {value:.6g}" if isinstance(value, float) else f"  {key:14} {value}")
+    print(f"  results in {out}")
+    return 0
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="crane-cosim", description="Co-simulation of the gantry crane FMUs.")
+    commands = parser.add_subparsers(dest="command", required=True)
+    commands.add_parser("list", help="the paper's scenarios").set_defaults(handler=command_list)
+    run = commands.add_parser("run", help="run a scenario or an SSP system")
+    run.add_argument("scenario", nargs="?", help="a scenario name (see 'list') or a scenario .toml file")
+    run.add_argument("--system", help="an SSP system (.ssp archive or .ssd file) instead of a scenario")
+    run.add_argument("--out", type=Path, help="output folder (default: results/SCENARIO)")
+    run.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a start value")
+    run.add_argument("--stop-time", type=float, metavar="T", help="stop time [s]")
+    run.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
+    run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
+    run.set_defaults(handler=command_run)
+    args = parser.parse_args(argv)
+    try:
+        return args.handler(args)
+    except ConfigurationError as error:
+        print(f"crane-cosim: cannot run:\n{error}" if len(error.problems) > 1 else f"crane-cosim: {error}", file=sys.stderr)
+        return 2
+    except runner.RunFailed as failure:
+        print(f"crane-cosim: {failure}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

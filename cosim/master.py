@@ -1,0 +1,384 @@
+"""The co-simulation master: FMI 2.0 co-simulation FMUs stepped at a fixed communication step.
+
+Time is the integer step count k; the communication points are t_k = start + k h.
+
+**Gauss-Seidel** (the default). At each t_k the components are visited in an order in which
+every component whose outputs depend directly on its inputs (declared in its ModelStructure)
+comes after the components that feed it. Each one gets its inputs from the values already
+exchanged at t_k, and its outputs are read at once. Then every component steps over
+[t_k, t_k + h]. A controller therefore computes its force from the plant's state at t_k, and that
+force acts on the plant over [t_k, t_k + h]: the sampled-data loop of a digital controller.
+Two components that feed each other directly (an algebraic loop) are refused.
+
+**Jacobi.** At each t_k every component gets its inputs from the outputs read at the end of the
+previous step (after initialization for k = 0), all step, and all outputs are read. This is
+what libcosim and fmpy's SSP runner do. A component with direct feed-through then answers a step
+late: the force over [t_k, t_k + h] is computed from the state at t_(k-1), a delay of one step h.
+
+The master knows nothing about what it simulates; the system (``cosim.system``) names the FMUs,
+their parameters, the connections and the input signals.
+"""
+import difflib
+import math
+import shutil
+from dataclasses import dataclass, field
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from . import signals as signal_sources
+from .system import ConfigurationError, Connection
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+
+
+class StepFailure(RuntimeError):
+    """An FMU failed during the run; the message names it, the call, the step and the time."""
+
+    def __init__(self, message, step, time):
+        super().__init__(message)
+        self.step = step
+        self.time = time
+
+
+def _closest(name, names):
+    """The available names, closest to ``name`` first."""
+    close = difflib.get_close_matches(name, names, n=len(names), cutoff=0.0)
+    return ", ".join(close[:8]) + (", ..." if len(close) > 8 else "")
+
+
+@dataclass
+class _Unit:
+    """One loaded component."""
+
+    name: str
+    path: str
+    description: object
+    variables: dict
+    unzip_dir: str = ""
+    slave: object = None
+    log: list = field(default_factory=list)
+    feedthrough: bool = False
+    inputs: list = field(default_factory=list)    # [(variable, "component.output" or signal)] set at every point
+    outputs: list = field(default_factory=list)   # output variables, read at every point
+
+
+def _load(component):
+    try:
+        description = read_model_description(component.source)
+    except Exception as error:  # fmpy raises many kinds for a missing or malformed FMU
+        raise ConfigurationError([f"component {component.name!r}: cannot read FMU {component.source}: {error}"]) from None
+    if description.coSimulation is None:
+        raise ConfigurationError([f"component {component.name!r}: {component.source} is not a co-simulation FMU"])
+    if description.fmiVersion != "2.0":
+        raise ConfigurationError([f"component {component.name!r}: {component.source} is FMI "
+                                  f"{description.fmiVersion}; this master runs FMI 2.0"])
+    unit = _Unit(component.name, component.source, description, {v.name: v for v in description.modelVariables})
+    inputs = {v.name for v in description.modelVariables if v.causality == "input"}
+    for output in description.outputs:
+        depends = output.dependencies
+        if depends is None or any(d.name in inputs for d in depends):
+            unit.feedthrough = True
+    return unit
+
+
+def _unit_of(variable):
+    declared = getattr(variable, "declaredType", None)
+    return variable.unit or (declared.unit if declared is not None else None)
+
+
+def _check_value(component, variable, value):
+    """Why ``value`` cannot be the start value of ``variable``, or None."""
+    where = f"{component}.{variable.name}"
+    if variable.causality not in ("parameter", "input"):
+        return f"{where} is an {variable.causality}; only parameters and inputs take values"
+    if variable.type == "Real":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return f"{where} = {value!r}: expected a finite number"
+        low = float(variable.min) if variable.min is not None else -math.inf
+        high = float(variable.max) if variable.max is not None else math.inf
+        if not low <= value <= high:
+            unit = _unit_of(variable) or ""
+            return f"{where} = {value!r} is outside the range the FMU declares, [{low:g}, {high:g}] {unit}".rstrip()
+    elif variable.type == "Boolean":
+        if not isinstance(value, bool):
+            return f"{where} = {value!r}: expected true or false"
+    elif variable.type in ("Integer", "Enumeration"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f"{where} = {value!r}: expected an integer"
+        if variable.min is not None and not int(variable.min) <= value <= int(variable.max):
+            return f"{where} = {value!r} is outside [{variable.min}, {variable.max}]"
+    else:
+        return f"{where} is of type {variable.type}, which this master does not set"
+    return None
+
+
+class Master:
+    """Steps the FMUs of a ``System``.
+
+    Parameters
+    ----------
+    system : cosim.system.System
+        What to simulate.
+    algorithm : str
+        "gauss-seidel" (default) or "jacobi".
+    base_dir : path
+        Folder that relative signal files are found in.
+    """
+
+    def __init__(self, system, algorithm="gauss-seidel", base_dir="."):
+        if algorithm not in ALGORITHMS:
+            raise ConfigurationError([f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}"])
+        self.system = system
+        self.algorithm = algorithm
+        self.units = {}
+        self.connections = []
+        self.sources = {}   # signal name -> callable of t
+        self.targets = []   # (signal name, component, variable)
+        self._prepare(base_dir)
+
+    # --- checks, all before anything runs ---------------------------------------------------------
+    def _prepare(self, base_dir):
+        system = self.system
+        problems = []
+        if not (isinstance(system.step, (int, float)) and math.isfinite(system.step) and system.step > 0):
+            problems.append(f"the communication step must be a finite number > 0 s, got {system.step!r}")
+        if not (isinstance(system.stop_time, (int, float)) and math.isfinite(system.stop_time) and system.stop_time > 0):
+            problems.append(f"the stop time must be a finite number > 0 s, got {system.stop_time!r}")
+        if problems:
+            raise ConfigurationError(problems)
+        for name, component in system.components.items():
+            try:
+                self.units[name] = _load(component)
+            except ConfigurationError as error:
+                problems.extend(error.problems)
+        if problems:
+            raise ConfigurationError(problems)
+
+        for name, component in system.components.items():
+            unit = self.units[name]
+            for variable_name, value in component.parameters.items():
+                variable = unit.variables.get(variable_name)
+                if variable is None:
+                    problems.append(f"{name}.{variable_name}: {unit.path} has no such variable; it has "
+                                    f"{_closest(variable_name, [v for v, x in unit.variables.items() if x.causality in ('parameter', 'input')])}")
+                    continue
+                problem = _check_value(name, variable, value)
+                if problem:
+                    problems.append(problem)
+
+        driven = set()
+        for signal in system.signals:
+            try:
+                self.sources[signal.name] = signal_sources.build(signal, base_dir)
+            except ConfigurationError as error:
+                problems.extend(error.problems)
+            for target in signal.targets:
+                component, _, variable = target.partition(".")
+                problem = self._check_port(component, variable, "input", f"signal {signal.name!r} -> {target}")
+                if problem:
+                    problems.append(problem)
+                    continue
+                if self.units[component].variables[variable].type != "Real":
+                    problems.append(f"signal {signal.name!r} -> {target}: the input is not of type Real")
+                    continue
+                self.targets.append((signal.name, component, variable))
+                driven.add((component, variable))
+
+        connections = system.connections or self._by_name(driven)
+        for connection in connections:
+            found = [self._check_port(connection.start_component, connection.start_variable, "output", str(connection)),
+                     self._check_port(connection.end_component, connection.end_variable, "input", str(connection))]
+            if any(found):
+                problems.extend(p for p in found if p)
+                continue
+            start = self.units[connection.start_component].variables[connection.start_variable]
+            end = self.units[connection.end_component].variables[connection.end_variable]
+            if start.type != end.type:
+                problems.append(f"{connection}: type {start.type} does not match type {end.type}")
+            elif _unit_of(start) != _unit_of(end):
+                problems.append(f"{connection}: unit {_unit_of(start)!r} does not match unit {_unit_of(end)!r}")
+            elif (connection.end_component, connection.end_variable) in driven:
+                problems.append(f"{connection}: the input is already driven by another connection or a signal")
+            else:
+                driven.add((connection.end_component, connection.end_variable))
+                self.connections.append(connection)
+        if problems:
+            raise ConfigurationError(problems)
+        self.order = self._order()
+        for name, unit in self.units.items():
+            unit.outputs = [v for v in unit.description.modelVariables if v.causality == "output" and v.type == "Real"]
+            unit.inputs = [(c.end_variable, f"{c.start_component}.{c.start_variable}") for c in self.connections
+                           if c.end_component == name]
+            unit.inputs += [(variable, signal) for signal, component, variable in self.targets if component == name]
+
+    def _check_port(self, component, variable, causality, where):
+        unit = self.units.get(component)
+        if unit is None:
+            return f"{where}: no component {component!r}; the components are {', '.join(self.units)}"
+        found = unit.variables.get(variable)
+        if found is None:
+            names = [v for v, x in unit.variables.items() if x.causality == causality]
+            return f"{where}: {component} has no {causality} {variable!r}; its {causality}s are {_closest(variable, names)}"
+        if found.causality != causality:
+            return f"{where}: {component}.{variable} is an {found.causality}, not an {causality}"
+        return None
+
+    def _by_name(self, driven):
+        """Connections of every output to the inputs of the same name in the other components."""
+        connections = []
+        for start, unit in self.units.items():
+            for variable in unit.description.modelVariables:
+                if variable.causality != "output":
+                    continue
+                for end, other in self.units.items():
+                    target = other.variables.get(variable.name)
+                    if end != start and target is not None and target.causality == "input" and (end, variable.name) not in driven:
+                        connections.append(Connection(start, variable.name, end, variable.name))
+        return connections
+
+    def _order(self):
+        """Components in Gauss-Seidel order: a feed-through component after those feeding it."""
+        feeds = {name: set() for name in self.units}
+        for c in self.connections:
+            if self.units[c.end_component].feedthrough and c.start_component != c.end_component:
+                feeds[c.end_component].add(c.start_component)
+        order, visiting = [], set()
+
+        def visit(name, path):
+            if name in order:
+                return
+            if name in visiting:
+                cycle = " -> ".join(path + [name])
+                raise ConfigurationError([f"algebraic loop: {cycle} feed each other directly; "
+                                          "this master cannot solve it"])
+            visiting.add(name)
+            for source in sorted(feeds[name]):
+                visit(source, path + [name])
+            visiting.discard(name)
+            order.append(name)
+        for name in self.units:
+            visit(name, [])
+        return order
+
+    # --- running ------------------------------------------------------------------------------------
+    def columns(self):
+        """The recorded columns after time: every Real output as component.variable, then the signals."""
+        return ([f"{name}.{v.name}" for name, unit in self.units.items() for v in unit.outputs]
+                + [signal.name for signal in self.system.signals])
+
+    def _logger(self, unit):
+        def log(env, instance, status, category, message):
+            unit.log.append((status, message.decode(errors="replace")))
+        return fmi2CallbackLoggerTYPE(log)
+
+    def _instantiate(self):
+        for name, unit in self.units.items():
+            unit.unzip_dir = extract(unit.path)
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = self._logger(unit)
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            unit.callbacks = callbacks
+            unit.slave = FMU2Slave(guid=unit.description.guid, unzipDirectory=unit.unzip_dir,
+                                   modelIdentifier=unit.description.coSimulation.modelIdentifier, instanceName=name)
+            try:
+                unit.slave.instantiate(callbacks=callbacks)
+            except Exception:
+                raise StepFailure(f"{name}: fmi2Instantiate of {unit.path} failed{self._last_log(unit)}", 0, 0.0) from None
+
+    @staticmethod
+    def _last_log(unit):
+        return "".join(f"\n    {_STATUS[s] if 0 <= s < len(_STATUS) else s}: {m}" for s, m in unit.log[-5:])
+
+    def _call(self, unit, k, time, function, *args):
+        try:
+            return getattr(unit.slave, function)(*args)
+        except FMICallException as failure:
+            raise StepFailure(f"{unit.name}: fmi2{function[0].upper()}{function[1:]} returned "
+                              f"{_STATUS[failure.status] if 0 <= failure.status < 6 else failure.status} "
+                              f"at step {k}, t = {time:.6g} s{self._last_log(unit)}", k, time) from None
+
+    def _set_start_values(self, unit, parameters, k, time):
+        for variable_name, value in parameters.items():
+            variable = unit.variables[variable_name]
+            setter = {"Real": "setReal", "Boolean": "setBoolean"}.get(variable.type, "setInteger")
+            self._call(unit, k, time, setter, [variable.valueReference], [value])
+
+    def run(self, recorder=None, stop_time=None, progress=None):
+        """Run the system; ``recorder(time, values)`` receives every row as it is computed.
+
+        ``progress(fraction)`` is called now and then. Raises StepFailure when an FMU fails; the
+        rows before it have been recorded.
+        """
+        h = self.system.step
+        t_stop = self.system.stop_time if stop_time is None else stop_time
+        steps = int(round(t_stop / h))
+        values = {}
+        try:
+            self._instantiate()
+            for name, unit in self.units.items():
+                self._call(unit, 0, 0.0, "setupExperiment", None, 0.0, steps * h)
+                self._set_start_values(unit, self.system.components[name].parameters, 0, 0.0)
+            for signal, source in self.sources.items():
+                values[signal] = float(source(0.0))
+            for signal, component, variable in self.targets:
+                self._call(self.units[component], 0, 0.0, "setReal", [self.units[component].variables[variable].valueReference], [values[signal]])
+            for unit in self.units.values():
+                self._call(unit, 0, 0.0, "enterInitializationMode")
+                self._call(unit, 0, 0.0, "exitInitializationMode")
+            for unit in self.units.values():
+                self._read(unit, values, 0, 0.0)
+            columns = self.columns()
+            gauss_seidel = self.algorithm == "gauss-seidel"
+            for k in range(steps + 1):
+                t = k * h
+                for signal, source in self.sources.items():
+                    values[signal] = float(source(t))
+                for name in self.order:
+                    unit = self.units[name]
+                    self._write(unit, values, k, t)
+                    if gauss_seidel:
+                        self._read(unit, values, k, t)
+                if recorder is not None:
+                    recorder(t, [values[c] for c in columns])
+                if k == steps:
+                    break
+                for unit in self.units.values():
+                    self._call(unit, k, t, "doStep", t, h)
+                if not gauss_seidel:
+                    for unit in self.units.values():
+                        self._read(unit, values, k + 1, t + h)
+                if progress is not None and k % 200 == 0:
+                    progress(k / steps)
+            for unit in self.units.values():
+                self._call(unit, steps, steps * h, "terminate")
+        finally:
+            self._free()
+
+    def _write(self, unit, values, k, t):
+        if unit.inputs:
+            references = [unit.variables[variable].valueReference for variable, _ in unit.inputs]
+            self._call(unit, k, t, "setReal", references, [values[source] for _, source in unit.inputs])
+
+    def _read(self, unit, values, k, t):
+        if unit.outputs:
+            read = self._call(unit, k, t, "getReal", [v.valueReference for v in unit.outputs])
+            for variable, value in zip(unit.outputs, read):
+                values[f"{unit.name}.{variable.name}"] = value
+
+    def _free(self):
+        for unit in self.units.values():
+            if unit.slave is not None:
+                try:
+                    unit.slave.freeInstance()
+                except Exception:  # a failed FMU may not free cleanly; the run's outcome stands
+                    pass
+                unit.slave = None
+            if unit.unzip_dir:
+                shutil.rmtree(unit.unzip_dir, ignore_errors=True)
+                unit.unzip_dir = ""
+

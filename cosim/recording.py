@@ -1,0 +1,32 @@
+"""Results streamed to CSV while a run goes: every row is on disk once it is computed."""
+import csv
+
+
+class CsvRecorder:
+    """Writes ``time`` and the given columns; use as ``recorder(time, values)``.
+
+    Each row is flushed, so a run that stops (an FMU error, Ctrl-C, a crash of the process)
+    keeps every row before it.
+    """
+
+    def __init__(self, path, columns):
+        self.path = path
+        self.file = open(path, "w", newline="")
+        self.writer = csv.writer(self.file)
+        self.writer.writerow(["time", *columns])
+        self.file.flush()
+        self.rows = 0
+
+    def __call__(self, time, values):
+        self.writer.writerow([repr(time), *map(repr, values)])
+        self.file.flush()
+        self.rows += 1
+
+    def close(self):
+        self.file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

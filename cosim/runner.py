@@ -1,0 +1,73 @@
+"""One run of a system into an output folder: results.csv, metrics.json and a plot."""
+import hashlib
+import importlib.metadata
+import json
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics, plots
+from .master import Master, StepFailure
+from .recording import CsvRecorder
+
+
+class RunFailed(RuntimeError):
+    """The run stopped; the message says where, and results.csv holds every row before it."""
+
+
+def _sha256(path):
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _versions():
+    found = {"python": platform.python_version()}
+    for package in ("gantry-crane-fmus", "fmpy", "numpy", "pythonfmu"):
+        try:
+            found[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            found[package] = None
+    return found
+
+
+def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, command=None):
+    """Run ``system`` and write its results into ``out_dir``; returns the metrics (or None when the
+    system declares no metric roles).
+
+    Every check happens before the folder is touched, so a system that cannot run leaves
+    nothing behind. Raises ``system.ConfigurationError`` for a system that cannot run and
+    ``RunFailed`` when an FMU fails during the run (results.csv is then kept).
+    """
+    master = Master(system, algorithm, base_dir)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ("metrics.json", "plot.png"):
+        (out_dir / stale).unlink(missing_ok=True)
+    results_path = out_dir / "results.csv"
+    with CsvRecorder(results_path, master.columns()) as recorder:
+        try:
+            master.run(recorder, progress=progress)
+        except StepFailure as failure:
+            raise RunFailed(f"{system.name}: the run stopped at step {failure.step} (t = {failure.time:.6g} s): "
+                            f"{failure}\nthe {recorder.rows} rows before it are in {results_path}") from None
+        except KeyboardInterrupt:
+            raise RunFailed(f"{system.name}: interrupted; the {recorder.rows} rows before it are in {results_path}") from None
+    results = np.genfromtxt(results_path, delimiter=",", names=True, deletechars="", dtype=float)
+    roles = system.annotations.get("metrics")
+    summary = metrics.from_results(results, roles, system.step) if roles else None
+    settings = {
+        "system": system.name,
+        "description": system.description,
+        "algorithm": algorithm,
+        "step": system.step,
+        "stop_time": system.stop_time,
+        "components": {name: {"fmu": c.source, "sha256": _sha256(c.source), "parameters": c.parameters}
+                       for name, c in system.components.items()},
+        "signals": {s.name: {"kind": s.kind, **s.spec, "targets": s.targets} for s in system.signals},
+        "versions": _versions(),
+        "command": command or sys.argv,
+    }
+    (out_dir / "metrics.json").write_text(json.dumps({**(summary or {}), "settings": settings}, indent=2) + "\n")
+    plots.run_plot(results, roles, system, out_dir / "plot.png")
+    return summary

@@ -1,0 +1,96 @@
+"""The description of a co-simulation system: plain data, read from a scenario or an SSP file."""
+from dataclasses import dataclass, field
+
+
+class ConfigurationError(ValueError):
+    """A system that cannot run; ``problems`` lists every reason, each naming where it is."""
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("\n".join(f"  - {p}" for p in self.problems) if len(self.problems) > 1 else self.problems[0])
+
+
+@dataclass
+class Component:
+    """One FMU of a system.
+
+    ``source`` is a path to an .fmu file; ``parameters`` maps variable names to start values
+    (parameters, or the start values of inputs).
+    """
+
+    name: str
+    source: str
+    parameters: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """An output of one component wired to an input of another."""
+
+    start_component: str
+    start_variable: str
+    end_component: str
+    end_variable: str
+
+    def __str__(self):
+        return f"{self.start_component}.{self.start_variable} -> {self.end_component}.{self.end_variable}"
+
+
+@dataclass
+class Signal:
+    """An input signal that no FMU produces, declared as data (see ``cosim.signals``).
+
+    ``kind`` is "constant" (``value``), "csv" (``file``, ``column``, ``interpolation``) or
+    "function" (``function`` as "module:name", keyword ``arguments``); ``targets`` are
+    "component.variable" inputs.
+    """
+
+    name: str
+    kind: str
+    spec: dict
+    targets: list
+
+
+@dataclass
+class System:
+    """Components, connections, signals and the experiment.
+
+    ``connections`` empty means: every output is wired to the inputs of the same name of the
+    other components (except inputs a signal drives). ``annotations`` carries what the master
+    does not use itself (metric roles, report groups), kept through SSP export.
+    """
+
+    name: str
+    components: dict
+    connections: list = field(default_factory=list)
+    signals: list = field(default_factory=list)
+    stop_time: float = 20.0
+    step: float = 0.005
+    description: str = ""
+    annotations: dict = field(default_factory=dict)
+
+    def set(self, assignment):
+        """Apply a "component.variable=value" override (value parsed as a number or a bool)."""
+        target, sep, text = assignment.partition("=")
+        component, dot, variable = target.strip().partition(".")
+        if not sep or not dot or not variable:
+            raise ConfigurationError([f"--set {assignment!r}: expected COMPONENT.PARAMETER=VALUE"])
+        if component not in self.components:
+            raise ConfigurationError([f"--set {assignment!r}: no component {component!r}; "
+                                      f"the components are {', '.join(self.components)}"])
+        self.components[component].parameters[variable] = parse_value(text.strip())
+
+
+def parse_value(text):
+    """A value from text: true/false, an integer, or a float."""
+    lowered = text.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigurationError([f"value {text!r} is not a number or true/false"]) from None

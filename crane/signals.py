@@ -1,0 +1,25 @@
+"""Time signals of the paper's scenarios that no FMU produces, as plain functions of time."""
+import math
+
+
+def trajectory_44(t, x_final=2.0, rate=8.33):
+    """Desired cart position of group 2, equation (44): x_d(t) = x_final (1 - exp(-rate t^3)) [m].
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    x_final : float
+        Final position [m] (2 m in the paper).
+    rate : float
+        Coefficient of t^3 [1/s^3] (8.33 in the paper).
+    """
+    return x_final * (1.0 - math.exp(-rate * t ** 3))
+
+
+def swing_disturbance(t, amplitude=math.radians(2.0), period=0.5, start=16.0, end=18.0):
+    """The sinusoidal swing disturbance of group 3 [rad]: amplitude sin(2 pi (t - start) / period)
+    for start <= t < end, zero elsewhere (2 deg, 0.5 s, 16 s to 18 s in the paper)."""
+    if start <= t < end:
+        return amplitude * math.sin(2.0 * math.pi * (t - start) / period)
+    return 0.0
