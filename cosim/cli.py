@@ -55,6 +55,25 @@ def command_run(args):
     return 0
 
 
+def command_export_ssp(args):
+    from . import ssp
+    from .master import Master
+    system, base_dir = _load_system(args)
+    _apply_overrides(system, args)
+    path = ssp.write(Master(system, base_dir=base_dir), args.output)
+    print(f"{system.name}: wrote {path}")
+    return 0
+
+
+def command_report(args):
+    from . import report
+    _, claims = report.report(args.out or RESULTS / "report")
+    failed = [claim["text"] for claim, _, holds in claims if not holds]
+    print(f"{len(claims) - len(failed)} of {len(claims)} claims of the paper hold" +
+          "".join(f"\n  does not hold: {text}" for text in failed))
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="crane-cosim", description="Co-simulation of the gantry crane FMUs.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -68,6 +87,17 @@ def main(argv=None):
     run.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.set_defaults(handler=command_run)
+    export = commands.add_parser("export-ssp", help="write a scenario as an SSP system (.ssp archive or .ssd)")
+    export.add_argument("scenario", nargs="?", help="a scenario name or .toml file")
+    export.add_argument("output", type=Path, help="OUT.ssp (FMUs inside) or OUT.ssd")
+    export.add_argument("--system", help=argparse.SUPPRESS)
+    export.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a start value")
+    export.add_argument("--stop-time", type=float, metavar="T")
+    export.add_argument("--step", type=float, metavar="H")
+    export.set_defaults(handler=command_export_ssp)
+    report = commands.add_parser("report", help="run every scenario and write a Markdown report with figures")
+    report.add_argument("--out", type=Path, help="output folder (default: results/report)")
+    report.set_defaults(handler=command_report)
     args = parser.parse_args(argv)
     try:
         return args.handler(args)

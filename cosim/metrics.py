@@ -25,7 +25,7 @@ def table_1(time, position, target, angle, force, step, residual_from=RESIDUAL_F
     Returns
     -------
     dict
-        ``x_f`` [m], ``theta_max_deg``, ``theta_res_deg`` (max |theta| for t >= 8 s),
+        ``x_f`` [m], ``x_f_error`` (|x_f - x_d_final|, m), ``theta_max_deg``, ``theta_res_deg`` (max |theta| for t >= 8 s),
         ``F_a_max`` [N], ``energy`` (sum of F_a^2 h over the steps, N^2 s) and
         ``settling_time`` [s] (the time after which |x - x_d_final| stays within 1 % of
         |x_d_final|; None if it never does).
@@ -42,6 +42,7 @@ def table_1(time, position, target, angle, force, step, residual_from=RESIDUAL_F
         settling = float(time[outside[-1] + 1])
     return {
         "x_f": float(position[-1]),
+        "x_f_error": float(abs(position[-1] - final)),
         "theta_max_deg": float(np.degrees(np.max(np.abs(angle)))),
         "theta_res_deg": float(np.degrees(residual.max())) if len(residual) else math.nan,
         "F_a_max": float(np.max(np.abs(force))),

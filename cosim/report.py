@@ -1,0 +1,94 @@
+"""``crane-cosim report``: every paper scenario, the Table 1 style table, the paper's claims
+beside the measured figures, and figures in the style of the paper's Figs. 1-4 and 6-8."""
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from . import plots, project_fmus, runner, scenario
+
+REPORT_DATA = Path(__file__).resolve().parent / "report.toml"
+COLUMNS = (("x_f", "x_f [m]", "{:.4f}"), ("theta_max_deg", "θ_max [deg]", "{:.2f}"),
+           ("theta_res_deg", "θ_res [deg]", "{:.2f}"), ("F_a_max", "max abs F_a [N]", "{:.2f}"),
+           ("energy", "∫F_a² dt [N² s]", "{:.2f}"), ("settling_time", "settling [s]", "{:.2f}"))
+
+
+def _swing(results, window):
+    t = results["time"]
+    inside = (t >= window[0]) & (t <= window[1])
+    return float(np.degrees(np.max(np.abs(results["plant.theta"][inside]))))
+
+
+def evaluate(claim, measured, results):
+    """(measured text, holds) for one claim of report.toml."""
+    if "swing_after" in claim:
+        data = results[claim["scenario"]]
+        after, during = _swing(data, claim["swing_after"]), _swing(data, claim["swing_during"])
+        return f"{after:.3f} deg after vs {during:.3f} deg during", after < claim["ratio_below"] * during
+    names = list(measured) if claim["scenario"] == "*" else [claim["scenario"]]
+    values = {name: measured[name][claim["metric"]] for name in names}
+    if "below_scenario" in claim:
+        other = measured[claim["below_scenario"]][claim["metric"]]
+        value = values[names[0]]
+        return f"{value:.4g} vs {other:.4g}", value < other
+    if "below" in claim:
+        worst = max(values, key=values.get)
+        return f"largest {values[worst]:.4g} ({worst})" if len(values) > 1 else f"{values[worst]:.4g}", values[worst] < claim["below"]
+    value = values[names[0]]
+    return f"{value:.4g}", value > claim["above"]
+
+
+def _cell(value, fmt):
+    return "-" if value is None else fmt.format(value)
+
+
+def report(out_dir, log=print):
+    """Run every shipped scenario into ``out_dir/runs`` and write ``out_dir/report.md`` with its
+    figures; returns (measured metrics by scenario, [(claim, measured text, holds)])."""
+    out_dir = Path(out_dir)
+    data = tomllib.loads(REPORT_DATA.read_text(encoding="utf-8"))
+    names = scenario.names()
+    measured, results, systems = {}, {}, {}
+    started = time.monotonic()
+    for number, name in enumerate(names, start=1):
+        system = scenario.load(name, lambda source: project_fmus.resolve(source, log=log))
+        run_dir = out_dir / "runs" / name
+        measured[name] = runner.run(system, run_dir, base_dir=scenario.SCENARIOS, command=["crane-cosim", "report"])
+        results[name] = np.genfromtxt(run_dir / "results.csv", delimiter=",", names=True, deletechars="")
+        systems[name] = system
+        m = measured[name]
+        log(f"[{number:2}/{len(names)}] {name:17} x_f {m['x_f']:.4f} m  θ_max {m['theta_max_deg']:5.2f} deg  "
+            f"energy {m['energy']:8.2f} N² s  ({time.monotonic() - started:.0f} s)")
+    for figure in data["figures"]:
+        runs = [(name, results[name]) for name in figure["scenarios"]]
+        plots.overlay(runs, systems[figure["scenarios"][0]].annotations["metrics"], figure["title"], out_dir / figure["file"])
+    claims = [(claim, *evaluate(claim, measured, results)) for claim in data["claims"]]
+
+    lines = ["# Gantry crane co-simulation report", "",
+             "Every scenario of `crane-cosim list`, run with the project's FMUs by the co-simulation master "
+             "(Gauss-Seidel, 5 ms). Metrics as in the paper's Table 1; `settling` is the time after which "
+             "|x - x_d| stays within 1 % of the final target.", "",
+             "## Table 1 for every scenario", "",
+             "| scenario | " + " | ".join(title for _, title, _ in COLUMNS) + " |",
+             "|---|" + "---|" * len(COLUMNS)]
+    for name in names:
+        lines.append(f"| {name} | " + " | ".join(_cell(measured[name][key], fmt) for key, _, fmt in COLUMNS) + " |")
+    lines += ["", "## The hardware experiments beside the simulation", "",
+              "Table 1 of the paper was measured on the testbed; this simulation uses the friction model (4) "
+              "alone, which lacks the testbed's other damping, so its swings and energies are larger "
+              "(SPEC.md section 4). The model is not tuned to the table. The ranking is what carries over.", "",
+              "| scenario | source | " + " | ".join(title for _, title, _ in COLUMNS[:5]) + " |",
+              "|---|---|" + "---|" * 5]
+    for name, paper in data["table_1"].items():
+        lines.append(f"| {name} | paper (hardware) | " + " | ".join(_cell(paper[key], fmt) for key, _, fmt in COLUMNS[:5]) + " |")
+        lines.append(f"| {name} | this simulation | " + " | ".join(_cell(measured[name][key], fmt) for key, _, fmt in COLUMNS[:5]) + " |")
+    lines += ["", "## The paper's claims", "", "| claim | measured | holds |", "|---|---|---|"]
+    for claim, text, holds in claims:
+        lines.append(f"| {claim['text']} | {text} | {'yes' if holds else '**no**'} |")
+    lines += ["", "## Figures", ""]
+    for figure in data["figures"]:
+        lines += [f"### {figure['title']}", "", f"![{figure['title']}]({figure['file']})", ""]
+    (out_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    log(f"report: {out_dir / 'report.md'}")
+    return measured, claims

@@ -1,0 +1,211 @@
+"""SSP 1.0 system structures: read an .ssd file or .ssp archive into a ``System``, and write one.
+
+What SSP 1.0 carries natively is written natively: components with their FMU source, connectors
+with units, inline parameter bindings, every connection (also those a scenario leaves to the
+same-name rule) and the default experiment. What it has no element for (the communication
+step, input signals no FMU produces, metric roles) goes into one annotation of type
+``ANNOTATION``, as JSON, so the system reads back whole; other tools ignore it.
+"""
+import atexit
+import json
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from .system import Component, ConfigurationError, Connection, Signal, System
+
+SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+ANNOTATION = "org.gantry-crane-fmus.cosim"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+_TYPES = {bool: "Boolean", int: "Integer", float: "Real"}
+
+for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV)):
+    ET.register_namespace(prefix, uri)
+
+
+def _q(namespace, tag):
+    return f"{{{namespace}}}{tag}"
+
+
+# --- writing ---------------------------------------------------------------------------------
+def write(master, path):
+    """Write the system of a checked ``Master`` as an .ssp archive (FMUs inside) or an .ssd file.
+
+    An .ssd refers to the FMUs where they are; an .ssp carries them under ``resources/``.
+    """
+    path = Path(path)
+    archive = path.suffix == ".ssp"
+    if path.suffix not in (".ssp", ".ssd"):
+        raise ConfigurationError([f"{path}: the file must end in .ssp (an archive) or .ssd"])
+    system = master.system
+    sources = {}
+    for name, component in system.components.items():
+        fmu = Path(component.source)
+        sources[name] = f"resources/{fmu.name}" if archive else str(fmu.resolve())
+    root = ET.Element(_q(SSD, "SystemStructureDescription"), version="1.0", name=system.name)
+    if system.description:
+        root.set("description", system.description)
+    element = ET.SubElement(root, _q(SSD, "System"), name=system.name)
+    elements = ET.SubElement(element, _q(SSD, "Elements"))
+    used_units = {}
+    for name, component in system.components.items():
+        unit = master.units[name]
+        node = ET.SubElement(elements, _q(SSD, "Component"), name=name, type=FMU_TYPE, source=sources[name])
+        connectors = ET.SubElement(node, _q(SSD, "Connectors"))
+        for variable in unit.description.modelVariables:
+            if variable.causality not in ("input", "output", "parameter"):
+                continue
+            connector = ET.SubElement(connectors, _q(SSD, "Connector"), name=variable.name, kind=variable.causality)
+            kind = "Integer" if variable.type == "Enumeration" else variable.type
+            typed = ET.SubElement(connector, _q(SSC, kind))
+            if variable.type == "Real" and variable.unit:
+                typed.set("unit", variable.unit)
+                used_units[variable.unit] = next((u for u in unit.description.unitDefinitions if u.name == variable.unit), None)
+        if component.parameters:
+            bindings = ET.SubElement(node, _q(SSD, "ParameterBindings"))
+            values = ET.SubElement(ET.SubElement(bindings, _q(SSD, "ParameterBinding")), _q(SSD, "ParameterValues"))
+            parameter_set = ET.SubElement(values, _q(SSV, "ParameterSet"), version="1.0", name=name)
+            parameters = ET.SubElement(parameter_set, _q(SSV, "Parameters"))
+            for variable_name, value in component.parameters.items():
+                parameter = ET.SubElement(parameters, _q(SSV, "Parameter"), name=variable_name)
+                text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
+                ET.SubElement(parameter, _q(SSV, _TYPES[type(value)]), value=text)
+    connections = ET.SubElement(element, _q(SSD, "Connections"))
+    for c in master.connections:
+        ET.SubElement(connections, _q(SSD, "Connection"), startElement=c.start_component,
+                      startConnector=c.start_variable, endElement=c.end_component, endConnector=c.end_variable)
+    if used_units:
+        units = ET.SubElement(root, _q(SSD, "Units"))
+        for name, definition in used_units.items():
+            unit = ET.SubElement(units, _q(SSC, "Unit"), name=name)
+            base = getattr(definition, "baseUnit", None)
+            exponents = {k: str(getattr(base, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+                         if base is not None and getattr(base, k, 0)}
+            ET.SubElement(unit, _q(SSC, "BaseUnit"), exponents)
+    ET.SubElement(root, _q(SSD, "DefaultExperiment"), startTime="0.0", stopTime=repr(float(system.stop_time)))
+    extra = {"step": system.step,
+             "signals": {s.name: {"kind": s.kind, **s.spec, "targets": s.targets} for s in system.signals},
+             **system.annotations}
+    annotations = ET.SubElement(root, _q(SSD, "Annotations"))
+    ET.SubElement(annotations, _q(SSC, "Annotation"), type=ANNOTATION).text = json.dumps(extra, sort_keys=True)
+    ET.indent(root)
+    text = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not archive:
+        path.write_bytes(text)
+        return path
+    partial = path.with_suffix(".ssp.part")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as ssp:
+        ssp.writestr("SystemStructure.ssd", text)
+        for name, component in system.components.items():
+            ssp.write(component.source, sources[name])
+    partial.replace(path)
+    return path
+
+
+# --- reading ---------------------------------------------------------------------------------
+def _parse(data, where):
+    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+        raise ConfigurationError([f"{where}: document type declarations and entities are refused"])
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError as error:
+        raise ConfigurationError([f"{where}: not well-formed XML: {error}"]) from None
+
+
+def _extract(path):
+    """Extract an .ssp archive to a folder removed at exit; refuses members that climb out."""
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as error:
+        raise ConfigurationError([f"{path}: not a readable SSP archive: {error}"]) from None
+    with archive:
+        for member in archive.namelist():
+            pure = PurePosixPath(member)
+            if pure.is_absolute() or ".." in pure.parts or ":" in member or "\\" in member:
+                raise ConfigurationError([f"{path}: member {member!r} would be written outside the extraction folder"])
+        if "SystemStructure.ssd" not in archive.namelist():
+            raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
+        folder = tempfile.mkdtemp(prefix="ssp_")
+        atexit.register(shutil.rmtree, folder, True)
+        archive.extractall(folder)
+    return Path(folder) / "SystemStructure.ssd"
+
+
+def _value(node, where):
+    kind = node.tag.split("}")[-1]
+    text = node.get("value")
+    try:
+        if kind == "Real":
+            return float(text)
+        if kind in ("Integer", "Enumeration"):
+            return int(text)
+        if kind == "Boolean":
+            if text not in ("true", "false", "1", "0"):
+                raise ValueError(text)
+            return text in ("true", "1")
+    except (TypeError, ValueError):
+        raise ConfigurationError([f"{where}: value {text!r} is not a valid {kind}"]) from None
+    raise ConfigurationError([f"{where}: parameter type {kind} is not supported"])
+
+
+def read(path):
+    """A ``System`` from an .ssd file or an .ssp archive."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigurationError([f"system file {path} does not exist"])
+    ssd = _extract(path) if path.suffix == ".ssp" else path
+    root = _parse(ssd.read_bytes(), str(path))
+    if root.tag != _q(SSD, "SystemStructureDescription"):
+        raise ConfigurationError([f"{path}: the root element is {root.tag}, not ssd:SystemStructureDescription"])
+    system = root.find(_q(SSD, "System"))
+    if system is None:
+        raise ConfigurationError([f"{path}: no ssd:System element"])
+    problems, components = [], {}
+    for node in system.iter(_q(SSD, "Component")):
+        name, source = node.get("name"), node.get("source")
+        if not name or not source:
+            problems.append(f"{path}: a component lacks its name or source")
+            continue
+        if node.get("type", FMU_TYPE) != FMU_TYPE:
+            problems.append(f"{path}: component {name!r} is of type {node.get('type')!r}; only FMUs are supported")
+            continue
+        parameters = {}
+        for parameter in node.iter(_q(SSV, "Parameter")):
+            typed = list(parameter)
+            if len(typed) != 1:
+                problems.append(f"{path}: parameter {name}.{parameter.get('name')} needs exactly one typed value")
+                continue
+            parameters[parameter.get("name")] = _value(typed[0], f"{path}: {name}.{parameter.get('name')}")
+        components[name] = Component(name, str((ssd.parent / source).resolve()) if not Path(source).is_absolute() else source,
+                                     parameters)
+    connections = []
+    for node in system.iter(_q(SSD, "Connection")):
+        ends = [node.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector")]
+        if not all(ends):
+            problems.append(f"{path}: a connection lacks startElement, startConnector, endElement or endConnector "
+                            "(connectors of the system itself are not supported)")
+            continue
+        connections.append(Connection(*ends))
+    extra = {}
+    for node in root.iter(_q(SSC, "Annotation")):
+        if node.get("type") == ANNOTATION:
+            try:
+                extra = json.loads(node.text or "{}")
+            except json.JSONDecodeError as error:
+                problems.append(f"{path}: the {ANNOTATION} annotation is not valid JSON: {error}")
+    experiment = root.find(_q(SSD, "DefaultExperiment"))
+    stop_time = float(experiment.get("stopTime", 20.0)) if experiment is not None else 20.0
+    signals = []
+    for signal_name, spec in extra.pop("signals", {}).items():
+        spec = dict(spec)
+        signals.append(Signal(signal_name, spec.pop("kind", "constant"), spec, list(spec.pop("targets", []))))
+    if problems:
+        raise ConfigurationError(problems)
+    step = extra.pop("step", 0.005)
+    return System(root.get("name") or path.stem, components, connections, signals, stop_time, step,
+                  root.get("description", ""), extra)
