@@ -338,11 +338,16 @@ class Master:
                 t = k * h
                 for signal, source in self.sources.items():
                     values[signal] = float(source(t))
-                for name in self.order:
-                    unit = self.units[name]
-                    self._write(unit, values, k, t)
-                    if gauss_seidel:
+                if gauss_seidel:
+                    # outputs at t_k in dependency order; a feed-through unit first gets its inputs
+                    for name in self.order:
+                        unit = self.units[name]
+                        if unit.feedthrough:
+                            self._write(unit, values, k, t)
                         self._read(unit, values, k, t)
+                for unit in self.units.values():
+                    if not (gauss_seidel and unit.feedthrough):
+                        self._write(unit, values, k, t)
                 if recorder is not None:
                     recorder(t, [values[c] for c in columns])
                 if k == steps:

@@ -1,0 +1,67 @@
+"""The master's closed loop against a plain-Python loop over the same law and dynamics
+functions with the same step ordering, for Gauss-Seidel and for Jacobi."""
+import numpy as np
+import pytest
+
+from cosim import runner, scenario
+from crane import parameters
+from crane.integrate import advance
+from crane.laws import actuator_force, proposed_force
+from crane.plant import state_derivative
+from cosim_helpers import E1_BODY, results, write_scenario
+from fmu_plant.crane_plant import MAX_SUBSTEPS
+
+H = 0.005
+STEPS = 4000
+P = parameters.TESTBED
+G = parameters.PROPOSED_TESTBED_GAINS
+
+
+def _force(state):
+    x, x_dot, theta, theta_dot = state
+    F = proposed_force(x - 0.6, theta, x_dot, theta_dot, G["k_p"], G["alpha"], G["kappa"], P["M"], P["m"], P["l"], P["g"])
+    return actuator_force(F, x_dot, True, P["F_r0"], P["epsilon"], P["k_r"])
+
+
+def _plain_loop(delay):
+    """E1 in plain Python: the force over [t_k, t_k+h] from the state at t_(k - delay)."""
+    args = (P["M"], P["m"], P["l"], P["g"], P["F_r0"], P["epsilon"], P["k_r"])
+    states = [(0.0, 0.0, 0.0, 0.0)]
+    forces = []
+    for k in range(STEPS):
+        F_a = _force(states[max(k - delay, 0)])
+        forces.append(F_a)
+        states.append(advance(lambda y: state_derivative(y, F_a, *args), states[-1], H, 1e-10, 1e-10, MAX_SUBSTEPS)[0])
+    return np.array(states), np.array(forces)
+
+
+@pytest.mark.parametrize("algorithm, delay", [("gauss-seidel", 0), ("jacobi", 1)])
+def test_master_equals_the_plain_loop(fmus, tmp_path, algorithm, delay):
+    system = scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY))
+    runner.run(system, tmp_path / "run", algorithm)
+    recorded = results(tmp_path / "run" / "results.csv")
+    states, forces = _plain_loop(delay)
+    simulated = np.column_stack([recorded[f"plant.{n}"] for n in ("x", "x_dot", "theta", "theta_dot")])
+    assert len(recorded) == STEPS + 1
+    assert np.max(np.abs(simulated - states)) < 1e-9
+    assert np.max(np.abs(recorded["controller.F_a"][:-1] - forces)) < 1e-9
+    assert recorded["plant.x"][-1] == pytest.approx(0.6, abs=0.01)
+
+
+def test_time_is_an_integer_step_count(fmus, tmp_path):
+    system = scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY))
+    system.stop_time = 2.0
+    runner.run(system, tmp_path / "run")
+    time = results(tmp_path / "run" / "results.csv")["time"]
+    assert list(time) == [k * H for k in range(401)]  # k h exactly, never a running sum
+
+
+def test_jacobi_lags_gauss_seidel_by_one_step(fmus, tmp_path):
+    """The first force differs only where the delay shows: Jacobi's F_a at t_1 is GS's F_a at t_0."""
+    system = scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY))
+    system.stop_time = 0.05
+    runner.run(system, tmp_path / "gs", "gauss-seidel")
+    runner.run(system, tmp_path / "jacobi", "jacobi")
+    gs, jacobi = results(tmp_path / "gs" / "results.csv"), results(tmp_path / "jacobi" / "results.csv")
+    assert jacobi["controller.F_a"][1] == gs["controller.F_a"][0]
+    assert jacobi["controller.F_a"][2] != gs["controller.F_a"][2]
