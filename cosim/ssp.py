@@ -20,10 +20,11 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 ANNOTATION = "org.gantry-crane-fmus.cosim"
+SETTINGS = "{urn:gantry-crane-fmus:cosim}Settings"  # the annotation's element, its text JSON
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 _TYPES = {bool: "Boolean", int: "Integer", float: "Real"}
 
-for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV)):
+for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("cosim", "urn:gantry-crane-fmus:cosim")):
     ET.register_namespace(prefix, uri)
 
 
@@ -91,7 +92,8 @@ def write(master, path):
              "signals": {s.name: {"kind": s.kind, **s.spec, "targets": s.targets} for s in system.signals},
              **system.annotations}
     annotations = ET.SubElement(root, _q(SSD, "Annotations"))
-    ET.SubElement(annotations, _q(SSC, "Annotation"), type=ANNOTATION).text = json.dumps(extra, sort_keys=True)
+    annotation = ET.SubElement(annotations, _q(SSC, "Annotation"), type=ANNOTATION)
+    ET.SubElement(annotation, SETTINGS).text = json.dumps(extra, sort_keys=True)
     ET.indent(root)
     text = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -193,9 +195,10 @@ def read(path):
         connections.append(Connection(*ends))
     extra = {}
     for node in root.iter(_q(SSC, "Annotation")):
-        if node.get("type") == ANNOTATION:
+        settings = node.find(SETTINGS)
+        if node.get("type") == ANNOTATION and settings is not None:
             try:
-                extra = json.loads(node.text or "{}")
+                extra = json.loads(settings.text or "{}")
             except json.JSONDecodeError as error:
                 problems.append(f"{path}: the {ANNOTATION} annotation is not valid JSON: {error}")
     experiment = root.find(_q(SSD, "DefaultExperiment"))

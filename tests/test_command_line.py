@@ -1,0 +1,130 @@
+"""crane-cosim: the commands, and every bad input refused before any step with a clear message
+and nothing written; an FMU that fails mid-run stops the run and keeps the rows before it."""
+import json
+import shutil
+import xml.etree.ElementTree as ET
+import zipfile
+
+import pytest
+
+from cosim_helpers import E1_BODY, cosim, results, write_scenario
+
+
+def test_list_names_every_scenario():
+    done = cosim("list")
+    assert done.returncode == 0
+    lines = done.stdout.strip().splitlines()
+    assert len(lines) == 12 and lines[0].startswith("e1-energy") and "Fig. 6" in lines[0]
+
+
+def test_run_with_overrides_and_jacobi(tmp_path):
+    out = tmp_path / "run"
+    done = cosim("run", "g1-proposed-xd1", "--out", out, "--set", "controller.k_p=1.5", "--stop-time", "3",
+                 "--step", "0.01", "--algorithm", "jacobi")
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    settings = metrics["settings"]
+    assert settings["algorithm"] == "jacobi" and settings["step"] == 0.01 and settings["stop_time"] == 3.0
+    assert settings["components"]["controller"]["parameters"]["k_p"] == 1.5
+    assert len(results(out / "results.csv")) == 301
+    assert (out / "plot.png").is_file()
+    assert "x_f" in done.stdout
+
+
+def _refused(tmp_path, *args, expect):
+    out = tmp_path / "out"
+    done = cosim(*args, "--out", out)
+    assert done.returncode == 2, done.stdout + done.stderr
+    for text in expect:
+        assert text in done.stderr, done.stderr
+    assert not out.exists()  # nothing half-written
+    return done.stderr
+
+
+def test_unknown_scenario(tmp_path):
+    _refused(tmp_path, "run", "g9-nothing", expect=["unknown scenario 'g9-nothing'", "g1-proposed-xd1"])
+
+
+def test_missing_fmu_file(fmus, tmp_path):
+    body = E1_BODY.replace("PLANT_FMU", str(tmp_path / "nowhere.fmu"))
+    path = write_scenario(tmp_path / "s.toml", fmus, body)
+    _refused(tmp_path, "run", path, expect=["component 'plant': cannot read FMU", "nowhere.fmu"])
+
+
+def _with_connections(fmus, tmp_path, *connections):
+    listed = ", ".join(f'"{c}"' for c in connections)
+    body = E1_BODY.replace('description = "E1 with the built FMUs"', f'description = "E1"\nconnections = [{listed}]')
+    return write_scenario(tmp_path / "s.toml", fmus, body)
+
+
+def test_a_connection_to_a_port_that_does_not_exist(fmus, tmp_path):
+    path = _with_connections(fmus, tmp_path, "plant.x -> controller.x_dott", "controller.F_a -> plant.F_a")
+    _refused(tmp_path, "run", path, expect=["controller has no input 'x_dott'", "its inputs are x_dot"])
+
+
+def test_output_to_output(fmus, tmp_path):
+    path = _with_connections(fmus, tmp_path, "controller.F_a -> plant.x")
+    _refused(tmp_path, "run", path, expect=["plant.x is an output, not an input"])
+
+
+def test_unit_mismatch(fmus, tmp_path):
+    path = _with_connections(fmus, tmp_path, "plant.theta -> controller.x", "controller.F_a -> plant.F_a")
+    _refused(tmp_path, "run", path, expect=["plant.theta -> controller.x: unit 'rad' does not match unit 'm'"])
+
+
+def test_type_mismatch(fmus, tmp_path):
+    """A vendor controller whose x_d input is a Boolean (its modelDescription edited)."""
+    vendor = tmp_path / "Vendor.fmu"
+    with zipfile.ZipFile(fmus["CraneController"]) as source, zipfile.ZipFile(vendor, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "modelDescription.xml":
+                root = ET.fromstring(data)
+                scalar = next(v for v in root.iter("ScalarVariable") if v.get("name") == "x_d")
+                scalar.set("variability", "discrete")
+                scalar.remove(scalar.find("Real"))
+                ET.SubElement(scalar, "Boolean", start="false")
+                data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+            target.writestr(item, data)
+    body = E1_BODY.replace("CONTROLLER_FMU", str(vendor)).replace('targets = ["controller.x_d"]', 'targets = []')
+    body = body.replace('[signals.x_d]\nkind = "constant"\nvalue = 0.6\ntargets = []\n', "")
+    body = body.replace('description = "E1 with the built FMUs"',
+                        'description = "E1"\nconnections = ["plant.x -> controller.x_d", "controller.F_a -> plant.F_a"]')
+    path = write_scenario(tmp_path / "s.toml", fmus, body)
+    _refused(tmp_path, "run", path, expect=["plant.x -> controller.x_d: type Real does not match type Boolean"])
+
+
+def test_a_value_outside_the_declared_range(tmp_path):
+    _refused(tmp_path, "run", "e1-proposed", "--set", "plant.m=-1",
+             expect=["plant.m = -1 is outside the range the FMU declares, [0.001, 1e+06] kg"])
+
+
+def test_an_unknown_parameter_names_the_closest(tmp_path):
+    _refused(tmp_path, "run", "e1-proposed", "--set", "controller.kapa=3", expect=["controller.kapa", "kappa"])
+
+
+def test_a_malformed_ssp_file(tmp_path):
+    (tmp_path / "bad.ssp").write_bytes(b"garbage")
+    _refused(tmp_path, "run", "--system", tmp_path / "bad.ssp", expect=["not a readable SSP archive"])
+
+
+@pytest.mark.parametrize("step", ["0", "-0.005"])
+def test_a_non_positive_step(tmp_path, step):
+    _refused(tmp_path, "run", "e1-proposed", "--step", step, expect=["the communication step must be a finite number > 0 s"])
+
+
+def test_an_fmu_failing_mid_run_stops_with_its_message_and_keeps_the_rows(fmus, tmp_path):
+    """A target series with a gap (NaN) at t = 1 s: the controller refuses it with fmi2Error."""
+    series = tmp_path / "target.csv"
+    series.write_text("time,x_d\n0,0.6\n0.999,0.6\n1.0,nan\n20,0.6\n")
+    body = E1_BODY.replace('kind = "constant"\nvalue = 0.6', f'kind = "csv"\nfile = "{series}"\ncolumn = "x_d"\ninterpolation = "hold"')
+    path = write_scenario(tmp_path / "s.toml", fmus, body)
+    out = tmp_path / "out"
+    done = cosim("run", path, "--out", out)
+    assert done.returncode == 1
+    assert "stopped at step 200 (t = 1 s)" in done.stderr
+    assert "controller: fmi2SetReal returned error" in done.stderr
+    assert "x_d = nan refused" in done.stderr
+    assert len(results(out / "results.csv")) == 200  # every row before the failure
+    assert not (out / "metrics.json").exists()
+    shutil.rmtree(out)

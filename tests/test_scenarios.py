@@ -1,0 +1,80 @@
+"""Every shipped scenario through `crane-cosim report`, checked against the paper's claims
+directly from the runs' metrics and results (not through the report's own claim table)."""
+import json
+
+import numpy as np
+import pytest
+
+from cosim import scenario
+from cosim_helpers import cosim, results
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    done = cosim("report", "--out", out)
+    assert done.returncode == 0, done.stderr
+    return out, done.stdout
+
+
+def _metrics(report, name):
+    return json.loads((report[0] / "runs" / name / "metrics.json").read_text())
+
+
+def test_every_scenario_ran_and_the_report_was_written(report):
+    out, stdout = report
+    assert len(scenario.names()) == 12
+    for name in scenario.names():
+        for produced in ("results.csv", "metrics.json", "plot.png"):
+            assert (out / "runs" / name / produced).is_file(), (name, produced)
+        assert f"] {name}" in stdout  # progress, one line per scenario
+    text = (out / "report.md").read_text()
+    assert "## Table 1 for every scenario" in text and "paper (hardware)" in text
+    for figure in ("fig1-g1-energy", "fig2-g1-proposed", "fig3-g2", "fig4-g3", "fig6-e1-energy", "fig7-e1-proposed",
+                   "fig8-e2-proposed"):
+        assert (out / f"{figure}.png").stat().st_size > 10000
+    assert "claims of the paper hold" in stdout
+
+
+@pytest.mark.parametrize("distance", [1, 2, 4])
+def test_g1_proposed_swing_stays_under_5_deg(report, distance):
+    assert _metrics(report, f"g1-proposed-xd{distance}")["theta_max_deg"] < 5.0
+
+
+def test_g1_baseline_swing_grows_past_20_deg_at_4_m(report):
+    swings = [_metrics(report, f"g1-energy-xd{d}")["theta_max_deg"] for d in (1, 2, 4)]
+    assert swings == sorted(swings) and swings[-1] > 20.0
+
+
+@pytest.mark.parametrize("proposed, baseline", [("g1-proposed-xd1", "g1-energy-xd1"), ("g1-proposed-xd2", "g1-energy-xd2"),
+                                                ("g1-proposed-xd4", "g1-energy-xd4"), ("g2-proposed", "g2-energy"),
+                                                ("e1-proposed", "e1-energy")])
+def test_the_proposed_law_uses_less_energy(report, proposed, baseline):
+    assert _metrics(report, proposed)["energy"] < _metrics(report, baseline)["energy"]
+
+
+@pytest.mark.parametrize("name", scenario.names())
+def test_every_final_position_within_1_cm(report, name):
+    metrics = _metrics(report, name)
+    target = 0.6 if name.startswith("e") else {"xd1": 1.0, "xd4": 4.0}.get(name[-3:], 2.0)
+    assert metrics["x_f"] == pytest.approx(target, abs=0.01)
+
+
+def test_g3_swing_dies_out_after_the_disturbance(report):
+    run = results(report[0] / "runs" / "g3-proposed" / "results.csv")
+    t, theta = run["time"], np.degrees(np.abs(run["plant.theta"]))
+    during = theta[(t >= 16) & (t < 18)].max()
+    assert during > 1.5  # the 2 deg disturbance is there
+    assert theta[(t >= 19.5)].max() < 0.25 * during
+    assert theta[(t >= 14) & (t < 16)].max() < 0.2  # and had not been before
+
+
+def test_metrics_json_records_the_settings(report):
+    metrics = _metrics(report, "e1-proposed")
+    settings = metrics["settings"]
+    assert settings["algorithm"] == "gauss-seidel" and settings["step"] == 0.005
+    assert len(settings["components"]["plant"]["sha256"]) == 64
+    assert settings["components"]["controller"]["parameters"]["kappa"] == 44.0
+    assert set(metrics) >= {"x_f", "theta_max_deg", "theta_res_deg", "F_a_max", "energy", "settling_time"}
+    run = results(report[0] / "runs" / "e1-proposed" / "results.csv")
+    assert metrics["energy"] == pytest.approx(np.sum(run["controller.F_a"][:-1] ** 2) * 0.005, rel=1e-12)
