@@ -20,7 +20,36 @@ def _load_system(args):
     return system, scenario.SCENARIOS
 
 
-def _apply_overrides(system, args):
+def _pairs(option, values):
+    pairs = []
+    for text in values or []:
+        name, sep, value = text.partition("=")
+        if not sep or not name or not value:
+            raise ConfigurationError([f"{option} {text!r}: expected COMPONENT=PATH"])
+        pairs.append((name, value))
+    return pairs
+
+
+def _apply_swaps(system, args, base_dir):
+    from . import mapping, swap
+    swaps = _pairs("--swap", args.swap)
+    maps = {}
+    for text in args.map or []:
+        name, sep, path = text.partition("=")
+        if not sep:
+            if len(swaps) != 1:
+                raise ConfigurationError([f"--map {text}: say which component it is for (--map COMPONENT=MAP.json)"])
+            name, path = swaps[0][0], text
+        maps[name] = mapping.load(path)
+    unused = set(maps) - {name for name, _ in swaps}
+    if unused:
+        raise ConfigurationError([f"--map for {', '.join(sorted(unused))}: that component is not swapped"])
+    for name, path in swaps:
+        swap.swap(system, name, path, maps.get(name), base_dir)
+
+
+def _apply_overrides(system, args, base_dir="."):
+    _apply_swaps(system, args, base_dir)
     for assignment in args.set or []:
         system.set(assignment)
     if args.stop_time is not None:
@@ -41,7 +70,7 @@ def command_list(args):
 
 def command_run(args):
     system, base_dir = _load_system(args)
-    _apply_overrides(system, args)
+    _apply_overrides(system, args, base_dir)
     out = args.out or RESULTS / system.name
     print(f"{system.name}: {system.description}")
 
@@ -59,7 +88,7 @@ def command_export_ssp(args):
     from . import ssp
     from .master import Master
     system, base_dir = _load_system(args)
-    _apply_overrides(system, args)
+    _apply_overrides(system, args, base_dir)
     path = ssp.write(Master(system, base_dir=base_dir), args.output)
     print(f"{system.name}: wrote {path}")
     return 0
@@ -83,6 +112,9 @@ def main(argv=None):
     run.add_argument("--system", help="an SSP system (.ssp archive or .ssd file) instead of a scenario")
     run.add_argument("--out", type=Path, help="output folder (default: results/SCENARIO)")
     run.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a start value")
+    run.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
+    run.add_argument("--map", action="append", metavar="[COMPONENT=]MAP.json",
+                     help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
     run.add_argument("--stop-time", type=float, metavar="T", help="stop time [s]")
     run.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
@@ -92,6 +124,9 @@ def main(argv=None):
     export.add_argument("output", type=Path, help="OUT.ssp (FMUs inside) or OUT.ssd")
     export.add_argument("--system", help=argparse.SUPPRESS)
     export.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a start value")
+    export.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
+    export.add_argument("--map", action="append", metavar="[COMPONENT=]MAP.json",
+                     help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
     export.add_argument("--stop-time", type=float, metavar="T")
     export.add_argument("--step", type=float, metavar="H")
     export.set_defaults(handler=command_export_ssp)

@@ -51,17 +51,43 @@ def _closest(name, names):
 
 
 @dataclass
+class Port:
+    """One variable of a component under our name: fmi value = scale * ours + shift.
+
+    ``scale`` and ``shift`` combine a map file's factor and offset (acting on SI values) with
+    the FMU's declared unit (its BaseUnit factor and offset); ``dimension`` is the unit's SI
+    exponents, None where the FMU declares no unit.
+    """
+
+    variable: object
+    scale: float = 1.0
+    shift: float = 0.0
+    dimension: tuple = None
+    unit: str = None
+
+    def to_fmu(self, value):
+        return self.scale * value + self.shift
+
+    def from_fmu(self, value):
+        return (value - self.shift) / self.scale
+
+
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+@dataclass
 class _Unit:
     """One loaded component."""
 
     name: str
     path: str
     description: object
-    variables: dict
+    ports: dict
     unzip_dir: str = ""
     slave: object = None
     log: list = field(default_factory=list)
     feedthrough: bool = False
+    problems: list = field(default_factory=list)  # what its map names that it lacks
     inputs: list = field(default_factory=list)    # [(variable, "component.output" or signal)] set at every point
     outputs: list = field(default_factory=list)   # output variables, read at every point
 
@@ -76,12 +102,36 @@ def _load(component):
     if description.fmiVersion != "2.0":
         raise ConfigurationError([f"component {component.name!r}: {component.source} is FMI "
                                   f"{description.fmiVersion}; this master runs FMI 2.0"])
-    unit = _Unit(component.name, component.source, description, {v.name: v for v in description.modelVariables})
+    mapping = component.mapping
+    definitions = {u.name: u for u in description.unitDefinitions}
+    ours = {target.name: name for table in (mapping.ports, mapping.parameters) for name, target in table.items()} if mapping else {}
+    ports, problems = {}, []
+    if mapping:
+        theirs = [v.name for v in description.modelVariables]
+        for name, target in [*mapping.ports.items(), *mapping.parameters.items()]:
+            if target.name not in theirs:
+                problems.append(f"component {component.name!r}: the map sends {name} to {target.name!r}, which "
+                                f"{component.source} lacks; it has {_closest(target.name, theirs)}")
+    for variable in description.modelVariables:
+        name = ours.get(variable.name, variable.name)
+        target = mapping.target(name) if mapping else None
+        unit_name = _unit_of(variable)
+        definition = definitions.get(unit_name)
+        base = getattr(definition, "baseUnit", None)
+        factor = float(getattr(base, "factor", 1.0) or 1.0) if base is not None else 1.0
+        offset = float(getattr(base, "offset", 0.0) or 0.0) if base is not None else 0.0
+        dimension = tuple(int(getattr(base, k, 0) or 0) for k in _BASE) if base is not None else None
+        map_factor, map_offset = (target.factor, target.offset) if target else (1.0, 0.0)
+        if variable.type != "Real":
+            factor, offset, map_factor, map_offset = 1.0, 0.0, 1.0, 0.0
+        ports[name] = Port(variable, map_factor / factor, (map_offset - offset) / factor, dimension, unit_name)
+    unit = _Unit(component.name, component.source, description, ports)
     inputs = {v.name for v in description.modelVariables if v.causality == "input"}
     for output in description.outputs:
         depends = output.dependencies
         if depends is None or any(d.name in inputs for d in depends):
             unit.feedthrough = True
+    unit.problems = problems
     return unit
 
 
@@ -90,19 +140,22 @@ def _unit_of(variable):
     return variable.unit or (declared.unit if declared is not None else None)
 
 
-def _check_value(component, variable, value):
-    """Why ``value`` cannot be the start value of ``variable``, or None."""
-    where = f"{component}.{variable.name}"
+def _check_value(component, name, port, value):
+    """Why ``value`` (ours) cannot be the start value of a port, or None."""
+    variable = port.variable
+    where = f"{component}.{name}"
     if variable.causality not in ("parameter", "input"):
         return f"{where} is an {variable.causality}; only parameters and inputs take values"
     if variable.type == "Real":
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             return f"{where} = {value!r}: expected a finite number"
+        theirs = port.to_fmu(value)
         low = float(variable.min) if variable.min is not None else -math.inf
         high = float(variable.max) if variable.max is not None else math.inf
-        if not low <= value <= high:
-            unit = _unit_of(variable) or ""
-            return f"{where} = {value!r} is outside the range the FMU declares, [{low:g}, {high:g}] {unit}".rstrip()
+        if not low <= theirs <= high:
+            unit = port.unit or ""
+            shown = f"{value!r}" if theirs == value else f"{value!r} (= {theirs!r} {unit} for {variable.name})"
+            return f"{where} = {shown} is outside the range the FMU declares, [{low:g}, {high:g}] {unit}".rstrip()
     elif variable.type == "Boolean":
         if not isinstance(value, bool):
             return f"{where} = {value!r}: expected true or false"
@@ -153,20 +206,26 @@ class Master:
         for name, component in system.components.items():
             try:
                 self.units[name] = _load(component)
+                problems.extend(self.units[name].problems)
             except ConfigurationError as error:
                 problems.extend(error.problems)
-        if problems:
+        if len(self.units) < len(system.components):
             raise ConfigurationError(problems)
 
         for name, component in system.components.items():
             unit = self.units[name]
+            ignored = component.mapping.ignore if component.mapping else frozenset()
             for variable_name, value in component.parameters.items():
-                variable = unit.variables.get(variable_name)
-                if variable is None:
-                    problems.append(f"{name}.{variable_name}: {unit.path} has no such variable; it has "
-                                    f"{_closest(variable_name, [v for v, x in unit.variables.items() if x.causality in ('parameter', 'input')])}")
+                port = unit.ports.get(variable_name)
+                if port is None:
+                    if variable_name in ignored:
+                        continue
+                    settable = [v for v, p in unit.ports.items() if p.variable.causality in ("parameter", "input")]
+                    how = ("the map neither translates nor ignores it" if component.mapping
+                           else f"{unit.path} has no such variable")
+                    problems.append(f"{name}.{variable_name}: {how}; the FMU has {_closest(variable_name, settable)}")
                     continue
-                problem = _check_value(name, variable, value)
+                problem = _check_value(name, variable_name, port, value)
                 if problem:
                     problems.append(problem)
 
@@ -182,7 +241,7 @@ class Master:
                 if problem:
                     problems.append(problem)
                     continue
-                if self.units[component].variables[variable].type != "Real":
+                if self.units[component].ports[variable].variable.type != "Real":
                     problems.append(f"signal {signal.name!r} -> {target}: the input is not of type Real")
                     continue
                 self.targets.append((signal.name, component, variable))
@@ -195,12 +254,16 @@ class Master:
             if any(found):
                 problems.extend(p for p in found if p)
                 continue
-            start = self.units[connection.start_component].variables[connection.start_variable]
-            end = self.units[connection.end_component].variables[connection.end_variable]
-            if start.type != end.type:
-                problems.append(f"{connection}: type {start.type} does not match type {end.type}")
-            elif _unit_of(start) != _unit_of(end):
-                problems.append(f"{connection}: unit {_unit_of(start)!r} does not match unit {_unit_of(end)!r}")
+            start = self.units[connection.start_component].ports[connection.start_variable]
+            end = self.units[connection.end_component].ports[connection.end_variable]
+            if start.variable.type != end.variable.type:
+                problems.append(f"{connection}: type {start.variable.type} does not match type {end.variable.type}")
+            elif start.dimension != end.dimension and None not in (start.dimension, end.dimension):
+                problems.append(f"{connection}: unit {start.unit!r} does not match unit {end.unit!r} "
+                                "(they differ in more than a factor and an offset)")
+            elif (start.dimension is None) != (end.dimension is None) and start.unit != end.unit:
+                problems.append(f"{connection}: unit {start.unit!r} does not match unit {end.unit!r} "
+                                "(one side declares no unit definition to convert by)")
             elif (connection.end_component, connection.end_variable) in driven:
                 problems.append(f"{connection}: the input is already driven by another connection or a signal")
             else:
@@ -210,7 +273,7 @@ class Master:
             raise ConfigurationError(problems)
         self.order = self._order()
         for name, unit in self.units.items():
-            unit.outputs = [v for v in unit.description.modelVariables if v.causality == "output" and v.type == "Real"]
+            unit.outputs = [(n, p) for n, p in unit.ports.items() if p.variable.causality == "output" and p.variable.type == "Real"]
             unit.inputs = [(c.end_variable, f"{c.start_component}.{c.start_variable}") for c in self.connections
                            if c.end_component == name]
             unit.inputs += [(variable, signal) for signal, component, variable in self.targets if component == name]
@@ -219,25 +282,25 @@ class Master:
         unit = self.units.get(component)
         if unit is None:
             return f"{where}: no component {component!r}; the components are {', '.join(self.units)}"
-        found = unit.variables.get(variable)
+        found = unit.ports.get(variable)
         if found is None:
-            names = [v for v, x in unit.variables.items() if x.causality == causality]
+            names = [v for v, p in unit.ports.items() if p.variable.causality == causality]
             return f"{where}: {component} has no {causality} {variable!r}; its {causality}s are {_closest(variable, names)}"
-        if found.causality != causality:
-            return f"{where}: {component}.{variable} is an {found.causality}, not an {causality}"
+        if found.variable.causality != causality:
+            return f"{where}: {component}.{variable} is an {found.variable.causality}, not an {causality}"
         return None
 
     def _by_name(self, driven):
         """Connections of every output to the inputs of the same name in the other components."""
         connections = []
         for start, unit in self.units.items():
-            for variable in unit.description.modelVariables:
-                if variable.causality != "output":
+            for name, port in unit.ports.items():
+                if port.variable.causality != "output":
                     continue
                 for end, other in self.units.items():
-                    target = other.variables.get(variable.name)
-                    if end != start and target is not None and target.causality == "input" and (end, variable.name) not in driven:
-                        connections.append(Connection(start, variable.name, end, variable.name))
+                    target = other.ports.get(name)
+                    if end != start and target is not None and target.variable.causality == "input" and (end, name) not in driven:
+                        connections.append(Connection(start, name, end, name))
         return connections
 
     def _order(self):
@@ -267,7 +330,7 @@ class Master:
     # --- running ------------------------------------------------------------------------------------
     def columns(self):
         """The recorded columns after time: every Real output as component.variable, then the signals."""
-        return ([f"{name}.{v.name}" for name, unit in self.units.items() for v in unit.outputs]
+        return ([f"{name}.{port_name}" for name, unit in self.units.items() for port_name, _ in unit.outputs]
                 + [signal.name for signal in self.system.signals])
 
     def _logger(self, unit):
@@ -304,9 +367,13 @@ class Master:
 
     def _set_start_values(self, unit, parameters, k, time):
         for variable_name, value in parameters.items():
-            variable = unit.variables[variable_name]
+            port = unit.ports.get(variable_name)
+            if port is None:  # ignored by the component's map
+                continue
+            variable = port.variable
             setter = {"Real": "setReal", "Boolean": "setBoolean"}.get(variable.type, "setInteger")
-            self._call(unit, k, time, setter, [variable.valueReference], [value])
+            self._call(unit, k, time, setter, [variable.valueReference],
+                       [port.to_fmu(value) if variable.type == "Real" else value])
 
     def run(self, recorder=None, stop_time=None, progress=None):
         """Run the system; ``recorder(time, values)`` receives every row as it is computed.
@@ -326,7 +393,8 @@ class Master:
             for signal, source in self.sources.items():
                 values[signal] = float(source(0.0))
             for signal, component, variable in self.targets:
-                self._call(self.units[component], 0, 0.0, "setReal", [self.units[component].variables[variable].valueReference], [values[signal]])
+                port = self.units[component].ports[variable]
+                self._call(self.units[component], 0, 0.0, "setReal", [port.variable.valueReference], [port.to_fmu(values[signal])])
             for unit in self.units.values():
                 self._call(unit, 0, 0.0, "enterInitializationMode")
                 self._call(unit, 0, 0.0, "exitInitializationMode")
@@ -366,14 +434,15 @@ class Master:
 
     def _write(self, unit, values, k, t):
         if unit.inputs:
-            references = [unit.variables[variable].valueReference for variable, _ in unit.inputs]
-            self._call(unit, k, t, "setReal", references, [values[source] for _, source in unit.inputs])
+            ports = [unit.ports[variable] for variable, _ in unit.inputs]
+            self._call(unit, k, t, "setReal", [p.variable.valueReference for p in ports],
+                       [p.to_fmu(values[source]) for p, (_, source) in zip(ports, unit.inputs)])
 
     def _read(self, unit, values, k, t):
         if unit.outputs:
-            read = self._call(unit, k, t, "getReal", [v.valueReference for v in unit.outputs])
-            for variable, value in zip(unit.outputs, read):
-                values[f"{unit.name}.{variable.name}"] = value
+            read = self._call(unit, k, t, "getReal", [p.variable.valueReference for _, p in unit.outputs])
+            for (name, port), value in zip(unit.outputs, read):
+                values[f"{unit.name}.{name}"] = port.from_fmu(value)
 
     def _free(self):
         for unit in self.units.values():

@@ -72,13 +72,23 @@ def write(master, path):
             parameter_set = ET.SubElement(values, _q(SSV, "ParameterSet"), version="1.0", name=name)
             parameters = ET.SubElement(parameter_set, _q(SSV, "Parameters"))
             for variable_name, value in component.parameters.items():
-                parameter = ET.SubElement(parameters, _q(SSV, "Parameter"), name=variable_name)
+                port = unit.ports.get(variable_name)
+                if port is None:  # ignored by the component's map
+                    continue
+                if port.variable.type == "Real":
+                    value = port.to_fmu(float(value))
+                parameter = ET.SubElement(parameters, _q(SSV, "Parameter"), name=port.variable.name)
                 text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
                 ET.SubElement(parameter, _q(SSV, _TYPES[type(value)]), value=text)
     connections = ET.SubElement(element, _q(SSD, "Connections"))
     for c in master.connections:
+        start = master.units[c.start_component].ports[c.start_variable]
+        end = master.units[c.end_component].ports[c.end_variable]
+        if (start.scale, start.shift) != (end.scale, end.shift):
+            raise ConfigurationError([f"{c}: the values need a conversion (map factor or unit) on the way, "
+                                      "which this SSP export does not write; run the system with crane-cosim instead"])
         ET.SubElement(connections, _q(SSD, "Connection"), startElement=c.start_component,
-                      startConnector=c.start_variable, endElement=c.end_component, endConnector=c.end_variable)
+                      startConnector=start.variable.name, endElement=c.end_component, endConnector=end.variable.name)
     if used_units:
         units = ET.SubElement(root, _q(SSD, "Units"))
         for name, definition in used_units.items():

@@ -15,12 +15,14 @@ class Component:
     """One FMU of a system.
 
     ``source`` is a path to an .fmu file; ``parameters`` maps variable names to start values
-    (parameters, or the start values of inputs).
+    (parameters, or the start values of inputs); ``mapping`` (a ``cosim.mapping.Mapping``)
+    translates our names and conventions to those of an FMU that speaks its own.
     """
 
     name: str
     source: str
     parameters: dict = field(default_factory=dict)
+    mapping: object = None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,100 @@
+"""Swapping the plant for a vendor FMU not made with pythonfmu: a crane plant in C with names
+and units of its own (mm, deg, a positive drag), compiled here with the system C compiler."""
+import json
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+
+from cosim_helpers import cosim, results
+
+HERE = Path(__file__).resolve().parent / "vendor_plant"
+
+
+@pytest.fixture(scope="module")
+def vendor_fmu(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("vendor")
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    assert compiler, "the tests need the system C compiler (cc)"
+    library = folder / "VendorCrane.so"
+    subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    "-o", library, HERE / "vendor_plant.c", "-lm"], check=True)
+    fmu = folder / "VendorCrane.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.write(HERE / "modelDescription.xml", "modelDescription.xml")
+        archive.write(library, "binaries/linux64/VendorCrane.so")
+    assert validate_fmu(str(fmu)) == []
+    return fmu
+
+
+def _map(tmp_path, change):
+    data = json.loads((HERE / "map.json").read_text())
+    change(data)
+    path = tmp_path / "map.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_the_vendor_plant_closes_the_e1_loop_like_ours(vendor_fmu, tmp_path):
+    ours = cosim("run", "e1-proposed", "--out", tmp_path / "ours")
+    theirs = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", HERE / "map.json",
+                   "--out", tmp_path / "theirs")
+    assert ours.returncode == 0 and theirs.returncode == 0, theirs.stderr
+    a, b = results(tmp_path / "ours" / "results.csv"), results(tmp_path / "theirs" / "results.csv")
+    for column in ("plant.x", "plant.x_dot", "plant.theta", "plant.theta_dot", "controller.F_a"):
+        assert np.max(np.abs(a[column] - b[column])) < 1e-6, column  # mm and deg converted back
+    assert b["plant.x"][-1] == pytest.approx(0.6, abs=0.01)
+    metrics = json.loads((tmp_path / "theirs" / "metrics.json").read_text())
+    assert metrics["settings"]["components"]["plant"]["fmu"] == str(vendor_fmu)
+
+
+def test_one_message_lists_every_interface_problem(vendor_fmu, tmp_path):
+    def damage(data):
+        del data["ports"]["x"]                      # x is not found under our name
+        data["ports"]["theta"] = "load.angel"       # a name the FMU lacks
+        del data["parameters"]["k_r"]               # neither translated nor ignored
+    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, damage),
+                 "--out", tmp_path / "out")
+    assert done.returncode == 2
+    message = done.stderr
+    assert "the map sends theta to 'load.angel', which" in message and "it has load.angle" in message
+    assert "plant has no output 'x'; its outputs are" in done.stderr
+    assert "plant.k_r: the map neither translates nor ignores it" in done.stderr
+    assert done.stderr.count("\n  - ") >= 2  # one message, every problem
+
+
+def test_ignore_drops_a_parameter_the_vendor_lacks(vendor_fmu, tmp_path):
+    def ignore_k_r(data):
+        del data["parameters"]["k_r"]
+        data["ignore"] = ["k_r"]
+    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, ignore_k_r),
+                 "--stop-time", "1", "--out", tmp_path / "out")
+    assert done.returncode == 0, done.stderr
+
+
+def test_an_incompatible_unit_is_refused(vendor_fmu, tmp_path):
+    def wrong(data):
+        data["ports"]["theta"] = "trolley.velocity"
+        data["ports"]["x_dot"] = "load.angle"
+    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, wrong),
+                 "--out", tmp_path / "out")
+    assert done.returncode == 2
+    assert "plant.theta -> controller.theta: unit 'm/s' does not match unit 'rad'" in done.stderr
+
+
+@pytest.mark.parametrize("content, message", [
+    ("{", "not valid JSON"),
+    ('{"port": {}}', "unknown key 'port'"),
+    ('{"parameters": {"k_r": {"name": "d", "factor": 0}}}', "factor must not be 0"),
+    ('{"ports": {"x": 3}}', "expected a name or"),
+])
+def test_a_malformed_map_file(vendor_fmu, tmp_path, content, message):
+    path = tmp_path / "bad.json"
+    path.write_text(content)
+    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", path, "--out", tmp_path / "out")
+    assert done.returncode == 2 and message in done.stderr
