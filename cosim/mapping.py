@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .system import ConfigurationError
+from .system import ConfigurationError, read_document
 
 
 @dataclass(frozen=True)
@@ -56,13 +56,7 @@ def _target(where, value):
 def load(path):
     """A Mapping from a JSON map file; every problem of the file in one ConfigurationError."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigurationError([f"map file {path} does not exist"]) from None
-    except json.JSONDecodeError as error:
-        raise ConfigurationError([f"{path}: not valid JSON: {error}"]) from None
-    return from_data(data, str(path))
+    return from_data(read_document(path, "map file", json.loads, json.JSONDecodeError, "JSON"), str(path))
 
 
 def from_data(data, where="map"):

@@ -9,7 +9,7 @@ under it (tables merge key by key; the scenario's values win). Other tables (``m
 import tomllib
 from pathlib import Path
 
-from .system import Component, ConfigurationError, Connection, Signal, System
+from .system import Component, ConfigurationError, Connection, Signal, System, read_document
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 _SYSTEM_KEYS = {"extends", "description", "stop_time", "step", "components", "connections", "signals"}
@@ -32,12 +32,7 @@ def read(path, seen=()):
     path = Path(path)
     if path in seen:
         raise ConfigurationError([f"{path}: 'extends' loops back to itself"])
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigurationError([f"scenario file {path} does not exist"]) from None
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigurationError([f"{path}: not valid TOML: {error}"]) from None
+    data = read_document(path, "scenario file", tomllib.loads, tomllib.TOMLDecodeError, "TOML")
     if "extends" in data:
         data = _merge(read(path.parent / data["extends"], (*seen, path)), {k: v for k, v in data.items() if k != "extends"})
     return data

@@ -96,3 +96,17 @@ def parse_value(text):
         return float(text)
     except ValueError:
         raise ConfigurationError([f"value {text!r} is not a number or true/false"]) from None
+
+
+def read_document(path, what, parse, parse_error, format_name):
+    """Parse the text of a data file, turning a missing or malformed file into a ConfigurationError.
+
+    ``what`` names the file for the message ("scenario file"), ``parse`` turns text into data
+    and raises ``parse_error`` on malformed text, ``format_name`` is "TOML", "JSON", ...
+    """
+    try:
+        return parse(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigurationError([f"{what} {path} does not exist"]) from None
+    except parse_error as error:
+        raise ConfigurationError([f"{path}: not valid {format_name}: {error}"]) from None
