@@ -17,7 +17,8 @@ MODELS = {
     "EnergyController": "fmu_controller.energy_controller",
 }
 DEFAULT_OUT = PROJECT_ROOT / "build" / "fmus"
-READMES = (PROJECT_ROOT / "fmu_plant" / "README.md", PROJECT_ROOT / "fmu_controller" / "README.md")
+READMES = (PROJECT_ROOT / "fmu_plant" / "README.md", PROJECT_ROOT / "fmu_controller" / "README.md",
+           PROJECT_ROOT / "docs" / "importing.md")
 
 
 def build_all(out_dir=DEFAULT_OUT, models=tuple(MODELS), log=print):
@@ -48,7 +49,7 @@ def main(argv=None):
     parser.add_argument("models", nargs="*", default=list(MODELS), metavar="MODEL",
                         help=f"models to build (default: all of {', '.join(MODELS)})")
     parser.add_argument("--update-readmes", action="store_true",
-                        help="rewrite the variable tables in fmu_plant/README.md and fmu_controller/README.md")
+                        help="rewrite the variable tables in the model READMEs and docs/importing.md")
     args = parser.parse_args(argv)
     if args.update_readmes and set(args.models) != set(MODELS):
         parser.error("--update-readmes needs all models built")
