@@ -43,11 +43,46 @@ def update_readmes(paths, log=print):
             log(f"updated the variable tables of {path.relative_to(PROJECT_ROOT)}")
 
 
+def cross_check_inputs(model, stop_time=10.0, step=0.005):
+    """The input signals of each model's cross-check experiment (numpy structured arrays).
+
+    The plant gets a held force that reverses again and again (the friction is stiff near zero
+    velocity); the controllers get piecewise-constant states that change every 0.5 s.
+    """
+    import numpy as np
+    t = np.arange(0.0, stop_time + step / 2, step)
+    if model == "CranePlant":
+        signal = np.zeros(len(t), dtype=[("time", float), ("F_a", float)])
+        signal["F_a"] = 10.0 * np.cos(1.7 * t) + 2.0 * np.sign(np.sin(0.6 * t))
+    else:
+        names = ("x", "x_dot", "theta", "theta_dot", "x_d")
+        signal = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in names])
+        segment = np.floor(t / 0.5)
+        signal["x"] = 0.03 * segment
+        signal["x_dot"] = 0.2 * np.sin(segment)
+        signal["theta"] = 0.05 * np.cos(1.3 * segment)
+        signal["theta_dot"] = 0.1 * np.sin(0.7 * segment)
+        signal["x_d"] = 0.6
+    signal["time"] = t
+    return signal
+
+
+def write_cross_check(out_dir, paths, log=print):
+    """Write the FMI cross-check files of the built FMUs into ``out_dir``."""
+    from fmu_framework import cross_check
+    from fmu_framework.build import project_version
+    for name, path in paths.items():
+        folder = cross_check.write(path, out_dir, project_version(), cross_check_inputs(name), 10.0, 0.005)
+        log(f"cross-check files of {name}: {folder}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder for the FMUs (default: %(default)s)")
     parser.add_argument("models", nargs="*", default=list(MODELS), metavar="MODEL",
                         help=f"models to build (default: all of {', '.join(MODELS)})")
+    parser.add_argument("--cross-check", type=Path, metavar="DIR",
+                        help="also write the FMI cross-check files (<Model>_in.csv, _ref.csv, _ref.opt) into DIR")
     parser.add_argument("--update-readmes", action="store_true",
                         help="rewrite the variable tables in the model READMEs and docs/importing.md")
     args = parser.parse_args(argv)
@@ -57,6 +92,8 @@ def main(argv=None):
         paths = build_all(args.out, args.models)
         if args.update_readmes:
             update_readmes(paths)
+        if args.cross_check:
+            write_cross_check(args.cross_check, paths)
     except BuildError as error:
         print(f"build_fmus: {error}", file=sys.stderr)
         return 1
