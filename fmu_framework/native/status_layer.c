@@ -130,7 +130,13 @@ static const char *loadInner(void) {
     flags |= RTLD_DEEPBIND; /* the inner library's fmi2 names must bind to itself, not to us */
 #endif
     innerLib = dlopen(path, flags);
-    if (!innerLib) return dlerror();
+    if (!innerLib) {
+        /* the usual cause in a non-Python host: no libpython in the process */
+        static char reason[4096 + 256];
+        snprintf(reason, sizeof(reason), "%s (a host that is not Python must have libpython loaded "
+                 "first, e.g. LD_PRELOAD=libpython3.11.so.1.0)", dlerror());
+        return reason;
+    }
 #endif
 #define LOOKUP(name) if (!(api.name = (fmi2##name##TYPE *)lookup("fmi2" #name))) return "pythonfmu-export lacks fmi2" #name;
     LOOKUP(GetTypesPlatform) LOOKUP(GetVersion) LOOKUP(SetDebugLogging) LOOKUP(Instantiate)
