@@ -64,6 +64,7 @@ class Port:
     shift: float = 0.0
     dimension: tuple = None
     unit: str = None
+    transformed: bool = False  # a map file's factor or offset applies (beyond units)
 
     def to_fmu(self, value):
         return self.scale * value + self.shift
@@ -124,7 +125,8 @@ def _load(component):
         map_factor, map_offset = (target.factor, target.offset) if target else (1.0, 0.0)
         if variable.type != "Real":
             factor, offset, map_factor, map_offset = 1.0, 0.0, 1.0, 0.0
-        ports[name] = Port(variable, map_factor / factor, (map_offset - offset) / factor, dimension, unit_name)
+        ports[name] = Port(variable, map_factor / factor, (map_offset - offset) / factor, dimension, unit_name,
+                           (map_factor, map_offset) != (1.0, 0.0))
     unit = _Unit(component.name, component.source, description, ports)
     inputs = {v.name for v in description.modelVariables if v.causality == "input"}
     for output in description.outputs:

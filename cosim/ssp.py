@@ -84,9 +84,9 @@ def write(master, path):
     for c in master.connections:
         start = master.units[c.start_component].ports[c.start_variable]
         end = master.units[c.end_component].ports[c.end_variable]
-        if (start.scale, start.shift) != (end.scale, end.shift):
-            raise ConfigurationError([f"{c}: the values need a conversion (map factor or unit) on the way, "
-                                      "which this SSP export does not write; run the system with crane-cosim instead"])
+        if start.transformed or end.transformed:
+            raise ConfigurationError([f"{c}: the map file scales this port; an SSP connection cannot say so here, "
+                                      "so run the system with crane-cosim instead of exporting it"])
         ET.SubElement(connections, _q(SSD, "Connection"), startElement=c.start_component,
                       startConnector=start.variable.name, endElement=c.end_component, endConnector=end.variable.name)
     if used_units:
@@ -94,13 +94,23 @@ def write(master, path):
         for name, definition in used_units.items():
             unit = ET.SubElement(units, _q(SSC, "Unit"), name=name)
             base = getattr(definition, "baseUnit", None)
-            exponents = {k: str(getattr(base, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-                         if base is not None and getattr(base, k, 0)}
-            ET.SubElement(unit, _q(SSC, "BaseUnit"), exponents)
+            attributes = {k: str(getattr(base, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+                          if base is not None and getattr(base, k, 0)}
+            for k, neutral in (("factor", 1.0), ("offset", 0.0)):
+                value = float(getattr(base, k, neutral) or neutral) if base is not None else neutral
+                if value != neutral:
+                    attributes[k] = repr(value)
+            ET.SubElement(unit, _q(SSC, "BaseUnit"), attributes)
     ET.SubElement(root, _q(SSD, "DefaultExperiment"), startTime="0.0", stopTime=repr(float(system.stop_time)))
+    def their_name(target):
+        component, _, variable = target.partition(".")
+        return f"{component}.{master.units[component].ports[variable].variable.name}"
     extra = {"step": system.step,
-             "signals": {s.name: {"kind": s.kind, **s.spec, "targets": s.targets} for s in system.signals},
+             "signals": {s.name: {"kind": s.kind, **s.spec, "targets": [their_name(t) for t in s.targets]}
+                         for s in system.signals},
              **system.annotations}
+    if "metrics" in extra:
+        extra["metrics"] = _metric_roles(master, extra["metrics"], their_name)
     annotations = ET.SubElement(root, _q(SSD, "Annotations"))
     annotation = ET.SubElement(annotations, _q(SSC, "Annotation"), type=ANNOTATION)
     ET.SubElement(annotation, SETTINGS).text = json.dumps(extra, sort_keys=True)
@@ -117,6 +127,21 @@ def write(master, path):
             ssp.write(component.source, sources[name])
     partial.replace(path)
     return path
+
+
+def _metric_roles(master, roles, their_name):
+    """The metric roles in the FMUs' own names (the master records every port in SI, converted by
+    its declared unit); dropped (None) where a map file scales a column, which the SSP loses."""
+    translated = {}
+    for role, column in roles.items():
+        component, dot, variable = column.partition(".")
+        if dot and component in master.units:
+            port = master.units[component].ports[variable]
+            if port.transformed:
+                return None
+            column = their_name(column)
+        translated[role] = column
+    return translated
 
 
 # --- reading ---------------------------------------------------------------------------------
@@ -220,5 +245,7 @@ def read(path):
     if problems:
         raise ConfigurationError(problems)
     step = extra.pop("step", 0.005)
+    if extra.get("metrics") is None:
+        extra.pop("metrics", None)
     return System(root.get("name") or path.stem, components, connections, signals, stop_time, step,
                   root.get("description", ""), extra)

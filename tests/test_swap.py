@@ -98,3 +98,26 @@ def test_a_malformed_map_file(vendor_fmu, tmp_path, content, message):
     path.write_text(content)
     done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", path, "--out", tmp_path / "out")
     assert done.returncode == 2 and message in done.stderr
+
+
+def test_export_ssp_with_the_vendor_plant_converts_by_declared_units(vendor_fmu, tmp_path):
+    """The SSP names the vendor's own ports and declares its mm and deg units; read back, the
+    master converts by those units and gets the swapped run, metrics included."""
+    archive = tmp_path / "vendor.ssp"
+    done = cosim("export-ssp", "e1-proposed", archive, "--swap", f"plant={vendor_fmu}", "--map", HERE / "map.json")
+    assert done.returncode == 0, done.stderr
+    with zipfile.ZipFile(archive) as ssp:
+        text = ssp.read("SystemStructure.ssd").decode()
+    assert 'startConnector="trolley.position"' in text and 'name="trolleyMass"' in text
+    assert '<ssc:Unit name="mm">' in text and 'factor="0.001"' in text
+    assert 'name="friction.quadraticDrag"><ssv:Real value="0.5"' in text.replace("\n", "").replace("  ", "")
+    assert cosim("run", "--system", archive, "--out", tmp_path / "ssp", "--stop-time", "2").returncode == 0
+    assert cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", HERE / "map.json",
+                 "--stop-time", "2", "--out", tmp_path / "swapped").returncode == 0
+    a, b = results(tmp_path / "ssp" / "results.csv"), results(tmp_path / "swapped" / "results.csv")
+    # recorded in SI under the vendor's names: its mm and deg were converted on reading
+    assert np.max(np.abs(a["plant.trolley.position"] - b["plant.x"])) < 1e-12
+    assert np.max(np.abs(a["plant.load.angle"] - b["plant.theta"])) < 1e-12
+    assert np.max(np.abs(a["controller.F_a"] - b["controller.F_a"])) < 1e-12
+    metrics = json.loads((tmp_path / "ssp" / "metrics.json").read_text())
+    assert metrics["x_f"] == json.loads((tmp_path / "swapped" / "metrics.json").read_text())["x_f"]
