@@ -121,3 +121,20 @@ def test_export_ssp_with_the_vendor_plant_converts_by_declared_units(vendor_fmu,
     assert np.max(np.abs(a["controller.F_a"] - b["controller.F_a"])) < 1e-12
     metrics = json.loads((tmp_path / "ssp" / "metrics.json").read_text())
     assert metrics["x_f"] == json.loads((tmp_path / "swapped" / "metrics.json").read_text())["x_f"]
+
+
+def test_the_controller_can_be_swapped_too(fmus, tmp_path):
+    """The proposed controller replaced by the baseline FMU: the scenario's gains of (32) that the
+    baseline lacks are ignored by the map, the rest keep their names."""
+    mapping = tmp_path / "map.json"
+    mapping.write_text(json.dumps({"ignore": ["alpha", "kappa", "M"], "parameters": {}}))
+    done = cosim("run", "e1-proposed", "--swap", f"controller={fmus['EnergyController']}", "--map", mapping,
+                 "--set", "controller.k_p=60", "--out", tmp_path / "out")
+    assert done.returncode == 0, done.stderr
+    ours = cosim("run", "e1-energy", "--out", tmp_path / "energy")
+    assert ours.returncode == 0
+    a, b = results(tmp_path / "out" / "results.csv"), results(tmp_path / "energy" / "results.csv")
+    # e1-energy's other gains are the baseline FMU's defaults, so the two runs are the same loop
+    assert np.max(np.abs(a["plant.x"] - b["plant.x"])) < 1e-12
+    without_map = cosim("run", "e1-proposed", "--swap", f"controller={fmus['EnergyController']}", "--out", tmp_path / "x")
+    assert without_map.returncode == 2 and "controller.kappa" in without_map.stderr and "controller.alpha" in without_map.stderr
