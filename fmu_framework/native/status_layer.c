@@ -18,7 +18,7 @@
  * The inner library is binaries/<platform>/pythonfmu-export.<ext> beside this one.
  */
 #ifndef _WIN32
-#define _GNU_SOURCE /* dladdr, RTLD_DEEPBIND */
+#define _GNU_SOURCE /* dladdr */
 #endif
 #include <stdarg.h>
 #include <stdio.h>
@@ -125,11 +125,10 @@ static const char *loadInner(void) {
     if (dir + strlen(INNER_NAME) + 1 > sizeof(path)) return "the path of the FMU's binary is too long";
     memcpy(path, info.dli_fname, dir);
     strcpy(path + dir, INNER_NAME);
-    int flags = RTLD_NOW | RTLD_LOCAL;
-#ifdef RTLD_DEEPBIND
-    flags |= RTLD_DEEPBIND; /* the inner library's fmi2 names must bind to itself, not to us */
-#endif
-    innerLib = dlopen(path, flags);
+    /* RTLD_LOCAL keeps the inner library's fmi2 names out of the global scope. (RTLD_DEEPBIND
+       would also bind its own calls to itself, but it gives it a lookup order of its own for
+       libstdc++ and malloc, a known source of heap corruption.) */
+    innerLib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!innerLib) {
         /* the usual cause in a non-Python host: no libpython in the process */
         static char reason[4096 + 256];
