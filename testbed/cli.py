@@ -1,0 +1,63 @@
+"""``crane-testbed``: serve the testbed protocol from an emulated crane (see testbed/emulator.py)."""
+import argparse
+import logging
+import math
+import signal
+import sys
+
+from crane import parameters
+
+from .emulator import Emulator, Faults, Settings
+
+
+def _plant(assignments):
+    plant = dict(parameters.TESTBED)
+    for text in assignments or []:
+        name, sep, value = text.partition("=")
+        if not sep or name not in plant:
+            raise SystemExit(f"crane-testbed: --set {text!r}: expected NAME=VALUE with NAME one of {', '.join(plant)}")
+        try:
+            plant[name] = float(value)
+        except ValueError:
+            raise SystemExit(f"crane-testbed: --set {text!r}: {value!r} is not a number") from None
+    return plant
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="crane-testbed", description=__doc__.splitlines()[0])
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind (default %(default)s)")
+    parser.add_argument("--port", type=int, default=47800, help="UDP port (default %(default)s; 0: any)")
+    parser.add_argument("--clock", choices=("lockstep", "realtime"), default="realtime")
+    parser.add_argument("--set", action="append", metavar="NAME=VALUE", help="a plant parameter (M, m, l, g, F_r0, epsilon, k_r)")
+    parser.add_argument("--x-resolution", type=float, default=1e-4, help="cart encoder resolution [m]")
+    parser.add_argument("--theta-resolution", type=float, default=0.1, help="swing encoder resolution [deg]")
+    parser.add_argument("--noise-x", type=float, default=0.0, help="cart sensor noise, standard deviation [m]")
+    parser.add_argument("--noise-theta", type=float, default=0.0, help="swing sensor noise, standard deviation [deg]")
+    parser.add_argument("--rates", action="store_true", help="also measure and send the rates")
+    parser.add_argument("--watchdog", type=float, default=0.05, help="drive watchdog [s]")
+    parser.add_argument("--drop", type=float, default=0.0, help="fault: fraction of answers to drop")
+    parser.add_argument("--delay", type=float, default=0.0, help="fault: delay of each answer [s]")
+    parser.add_argument("--silent-after", type=int, help="fault: stop answering after this many commands")
+    parser.add_argument("--seed", type=int, default=1, help="seed of noise and dropped answers")
+    args = parser.parse_args(argv)
+    for name in ("x_resolution", "theta_resolution", "watchdog"):
+        if not getattr(args, name) > 0:
+            parser.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
+    if not 0.0 <= args.drop < 1.0:
+        parser.error(f"--drop must be in [0, 1), got {args.drop}")
+    logging.basicConfig(level=logging.INFO, format="crane-testbed: %(message)s")
+    settings = Settings(_plant(args.set), args.x_resolution, math.radians(args.theta_resolution), args.noise_x,
+                        math.radians(args.noise_theta), args.rates, args.clock, args.watchdog)
+    emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port)
+    signal.signal(signal.SIGTERM, lambda *_: emulator.stop())
+    print(f"crane-testbed: {args.clock} emulator listening on {emulator.address[0]}:{emulator.address[1]}", flush=True)
+    try:
+        emulator.serve()
+    except KeyboardInterrupt:
+        pass
+    print(f"crane-testbed: stopped; {emulator.counters}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,185 @@
+"""A testbed emulator that speaks the testbed protocol: the crane dynamics with friction (the
+plant's own functions), encoder quantisation, optional noise, a drive watchdog, and injected
+faults, so that the hardware-in-the-loop path is tested without hardware.
+
+Two clocks:
+- **lockstep**: a COMMAND's time is the end of the step its force is for; each valid command
+  advances the crane to that time with its force held, and the STATE at that time answers it. A
+  repeated command (a retry) gets the same answer again without advancing. Fast and
+  deterministic, for tests; it is the sampled-data loop of the simulated plant.
+- **realtime**: the crane is integrated at 1 kHz on the wall clock with the latest force, as
+  hardware is; a COMMAND is answered at once with the latest state (so the bridge's outputs
+  after a step are the state at the step's start plus the round trip). With no valid command for
+  ``watchdog`` seconds the force is set to zero and the WATCHDOG flag raised until the next one.
+"""
+import logging
+import math
+import random
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+
+from crane import integrate, parameters, plant
+from fmu_plant.crane_plant import MAX_SUBSTEPS
+
+from . import protocol
+
+log = logging.getLogger("crane-testbed")
+REALTIME_RATE = 1000.0  # [Hz], the real-time integration rate
+
+
+@dataclass
+class Faults:
+    """Injected faults: ``drop`` a fraction of answers, ``delay`` each answer [s], stop answering
+    after ``silent_after`` commands (None: never)."""
+
+    drop: float = 0.0
+    delay: float = 0.0
+    silent_after: int = None
+    seed: int = 1
+
+
+@dataclass
+class Settings:
+    """The emulated testbed: its plant parameters, encoders and clock."""
+
+    plant: dict = field(default_factory=lambda: dict(parameters.TESTBED))
+    x_resolution: float = 1e-4               # [m], a 0.1 mm encoder
+    theta_resolution: float = math.radians(0.1)  # [rad], a 0.1 deg encoder
+    noise_x: float = 0.0                     # [m], standard deviation of sensor noise
+    noise_theta: float = 0.0                 # [rad]
+    rates: bool = False                      # whether it measures (and sends) the rates
+    clock: str = "lockstep"
+    watchdog: float = 0.05                   # [s]
+    rel_tol: float = 1e-10
+
+
+class Emulator:
+    """Serves the protocol on a UDP socket; ``serve()`` runs until ``stop()``.
+
+    ``counters`` tells how many commands were answered, and how many datagrams were dropped as
+    invalid, as late or repeated, or by fault injection.
+    """
+
+    def __init__(self, settings=None, faults=None, host="127.0.0.1", port=0, peer=None):
+        self.settings = settings or Settings()
+        self.faults = faults or Faults()
+        self.random = random.Random(self.faults.seed)
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.bind((host, port))
+        self.socket.settimeout(0.01)
+        self.address = self.socket.getsockname()
+        self.peer = peer  # only datagrams from this address are served, once known
+        self.state = (0.0, 0.0, 0.0, 0.0)
+        self.time = 0.0
+        self.force = 0.0
+        self.last_command = time.monotonic()
+        self.watchdog_tripped = False
+        self.answers = {}  # lockstep: sequence -> the STATE sent, for retries
+        self.counters = {"answered": 0, "invalid": 0, "foreign": 0, "repeated": 0, "dropped_by_fault": 0,
+                         "watchdog_trips": 0}
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+
+    def stop(self):
+        self._stop.set()
+
+    def _advance(self, duration, force):
+        p = self.settings.plant
+        args = (force, p["M"], p["m"], p["l"], p["g"], p["F_r0"], p["epsilon"], p["k_r"])
+        self.state, _ = integrate.advance(lambda y: plant.state_derivative(y, *args), self.state, duration,
+                                          self.settings.rel_tol, self.settings.rel_tol, MAX_SUBSTEPS)
+        self.time += duration
+
+    def _measure(self, sequence):
+        s = self.settings
+        x, x_dot, theta, theta_dot = self.state
+        x += self.random.gauss(0.0, s.noise_x) if s.noise_x else 0.0
+        theta += self.random.gauss(0.0, s.noise_theta) if s.noise_theta else 0.0
+        x = round(x / s.x_resolution) * s.x_resolution
+        theta = round(theta / s.theta_resolution) * s.theta_resolution
+        flags = (protocol.RATES_VALID if s.rates else 0) | (protocol.WATCHDOG if self.watchdog_tripped else 0)
+        rates = (x_dot, theta_dot) if s.rates else (0.0, 0.0)
+        return protocol.State(sequence, self.time, x, theta, *rates, flags)
+
+    def _send(self, state, address):
+        if self.faults.drop and self.random.random() < self.faults.drop:
+            self.counters["dropped_by_fault"] += 1
+            return
+        if self.faults.delay:
+            time.sleep(self.faults.delay)
+        self.socket.sendto(protocol.encode_state(state), address)
+
+    def _handle(self, data, address):
+        if self.peer is not None and address != self.peer:
+            self.counters["foreign"] += 1
+            return
+        try:
+            command = protocol.decode(data, protocol.COMMAND)
+        except protocol.ProtocolError as error:
+            self.counters["invalid"] += 1
+            log.debug("dropped a datagram from %s: %s", address, error)
+            return
+        if self.faults.silent_after is not None and self.counters["answered"] >= self.faults.silent_after:
+            return
+        with self._lock:
+            self.last_command = time.monotonic()
+            tripped = self.watchdog_tripped
+            if self.settings.clock == "lockstep":
+                if command.sequence in self.answers:
+                    self.counters["repeated"] += 1
+                    answer = self.answers[command.sequence]
+                else:
+                    self.force = command.F_a
+                    if command.time > self.time:
+                        self._advance(command.time - self.time, self.force)
+                    answer = self._measure(command.sequence)
+                    self.answers = {command.sequence: answer}
+            else:
+                self.force = command.F_a
+                answer = self._measure(command.sequence)  # still flags the trip, once
+            if tripped:
+                log.info("command %d after the watchdog trip: drive enabled again", command.sequence)
+                self.watchdog_tripped = False
+        self.counters["answered"] += 1
+        self._send(answer, address)
+
+    def _realtime(self):
+        period = 1.0 / REALTIME_RATE
+        deadline = time.monotonic()
+        while not self._stop.is_set():
+            deadline += period
+            with self._lock:
+                if not self.watchdog_tripped and time.monotonic() - self.last_command > self.settings.watchdog:
+                    self.watchdog_tripped = True
+                    self.counters["watchdog_trips"] += 1
+                    self.force = 0.0
+                    log.warning("watchdog: no valid command for %.0f ms, drive force set to zero",
+                                1000 * self.settings.watchdog)
+                self._advance(period, self.force)
+            pause = deadline - time.monotonic()
+            if pause > 0:
+                time.sleep(pause)
+            else:
+                deadline = time.monotonic()  # fell behind: do not try to catch up in a burst
+
+    def serve(self):
+        """Answer commands until ``stop()``; in real time the crane moves meanwhile."""
+        worker = None
+        if self.settings.clock == "realtime":
+            self.last_command = time.monotonic()
+            worker = threading.Thread(target=self._realtime, daemon=True)
+            worker.start()
+        try:
+            while not self._stop.is_set():
+                try:
+                    data, address = self.socket.recvfrom(2048)
+                except socket.timeout:
+                    continue
+                self._handle(data, address)
+        finally:
+            self._stop.set()
+            if worker is not None:
+                worker.join()
+            self.socket.close()

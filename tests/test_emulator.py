@@ -1,0 +1,114 @@
+"""The testbed emulator on loopback: lockstep answers, retries, the watchdog, injected faults,
+and malformed datagrams that never crash it."""
+import math
+import socket
+import threading
+import time
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from crane import parameters
+from crane.integrate import advance
+from crane.plant import state_derivative
+from fmu_plant.crane_plant import MAX_SUBSTEPS
+from testbed import protocol
+from testbed.emulator import Emulator, Faults, Settings
+
+
+@pytest.fixture
+def serve():
+    running = []
+
+    def start(**kwargs):
+        emulator = Emulator(**kwargs)
+        thread = threading.Thread(target=emulator.serve, daemon=True)
+        thread.start()
+        running.append((emulator, thread))
+        client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        client.bind(("127.0.0.1", 0))
+        client.settimeout(1.0)
+        return emulator, client
+    yield start
+    for emulator, thread in running:
+        emulator.stop()
+        thread.join(2.0)
+
+
+def _ask(client, emulator, sequence, t, force):
+    client.sendto(protocol.encode_command(protocol.Command(sequence, t, force)), emulator.address)
+    return protocol.decode(client.recv(2048), protocol.STATE)
+
+
+def test_lockstep_is_the_plants_sampled_data_loop(serve):
+    emulator, client = serve(settings=Settings(x_resolution=1e-12, theta_resolution=1e-12, rates=True))
+    p = parameters.TESTBED
+    y = (0.0, 0.0, 0.0, 0.0)
+    for k in range(200):
+        force = 5.0 * math.cos(0.7 * k * 0.005)
+        state = _ask(client, emulator, k, (k + 1) * 0.005, force)
+        args = (force, p["M"], p["m"], p["l"], p["g"], p["F_r0"], p["epsilon"], p["k_r"])
+        y = advance(lambda z: state_derivative(z, *args), y, 0.005, 1e-10, 1e-10, MAX_SUBSTEPS)[0]
+        assert state.sequence == k and state.time == pytest.approx((k + 1) * 0.005)
+    assert (state.x, state.x_dot, state.theta, state.theta_dot) == pytest.approx(y, abs=1e-11)
+    assert state.flags & protocol.RATES_VALID
+
+
+def test_encoders_quantise_and_an_encoder_only_testbed_sends_no_rates(serve):
+    emulator, client = serve()
+    for k in range(100):
+        state = _ask(client, emulator, k, (k + 1) * 0.005, 8.0)
+    assert state.x == pytest.approx(round(state.x / 1e-4) * 1e-4, abs=1e-15)
+    assert state.x > 0 and state.x_dot == 0.0 and not state.flags & protocol.RATES_VALID
+
+
+def test_a_retried_command_gets_the_same_answer_without_advancing(serve):
+    emulator, client = serve()
+    first = _ask(client, emulator, 1, 0.5, 10.0)
+    again = _ask(client, emulator, 1, 0.5, 10.0)
+    assert first == again and emulator.counters["repeated"] == 1
+
+
+def test_malformed_datagrams_are_dropped_and_counted(serve):
+    emulator, client = serve()
+    for junk in (b"", b"x" * 28, protocol.encode_command(protocol.Command(1, 0.0, 1.0))[:-1],
+                 protocol.encode_state(protocol.State(1, 0, 0, 0, 0, 0, 0))):
+        client.sendto(junk, emulator.address)
+    assert _ask(client, emulator, 2, 0.005, 0.0).sequence == 2  # still serving
+    assert emulator.counters["invalid"] == 4
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=100))
+def test_random_bytes_never_crash_the_emulator(data):
+    emulator = Emulator()
+    emulator._handle(data, ("127.0.0.1", 9))  # the handler every datagram goes through
+    assert emulator.counters["answered"] + emulator.counters["invalid"] == 1
+    emulator.socket.close()
+
+
+def test_dropped_answers_and_a_silent_testbed(serve):
+    emulator, client = serve(faults=Faults(drop=0.5, seed=3, silent_after=40))
+    client.settimeout(0.05)
+    answered = 0
+    for k in range(60):
+        client.sendto(protocol.encode_command(protocol.Command(k, (k + 1) * 0.005, 0.0)), emulator.address)
+        try:
+            client.recv(2048)
+            answered += 1
+        except socket.timeout:
+            pass
+    assert 10 < answered < 30  # about half of the first 40; none after
+    assert emulator.counters["dropped_by_fault"] + answered == 40
+
+
+def test_realtime_watchdog_zeroes_the_force_within_50_ms(serve):
+    emulator, client = serve(settings=Settings(clock="realtime", rates=True))
+    _ask(client, emulator, 1, 0.005, 15.0)
+    time.sleep(0.2)  # no command for 200 ms
+    assert emulator.counters["watchdog_trips"] == 1 and emulator.force == 0.0
+    state = _ask(client, emulator, 2, 0.01, 0.0)
+    assert state.flags & protocol.WATCHDOG  # raised until this command
+    assert not emulator.watchdog_tripped
+    assert emulator.time > 0.15  # the crane moved on the wall clock
