@@ -90,7 +90,8 @@ class _Unit:
     feedthrough: bool = False
     problems: list = field(default_factory=list)  # what its map names that it lacks
     inputs: list = field(default_factory=list)    # [(variable, "component.output" or signal)] set at every point
-    outputs: list = field(default_factory=list)   # output variables, read at every point
+    outputs: list = field(default_factory=list)   # Real outputs (name, port), read at every point
+    counts: list = field(default_factory=list)    # Integer outputs (name, port), recorded as numbers
 
 
 def _load(component):
@@ -166,6 +167,9 @@ def _check_value(component, name, port, value):
             return f"{where} = {value!r}: expected an integer"
         if variable.min is not None and not int(variable.min) <= value <= int(variable.max):
             return f"{where} = {value!r} is outside [{variable.min}, {variable.max}]"
+    elif variable.type == "String":
+        if not isinstance(value, str):
+            return f"{where} = {value!r}: expected a text"
     else:
         return f"{where} is of type {variable.type}, which this master does not set"
     return None
@@ -276,6 +280,7 @@ class Master:
         self.order = self._order()
         for name, unit in self.units.items():
             unit.outputs = [(n, p) for n, p in unit.ports.items() if p.variable.causality == "output" and p.variable.type == "Real"]
+            unit.counts = [(n, p) for n, p in unit.ports.items() if p.variable.causality == "output" and p.variable.type == "Integer"]
             unit.inputs = [(c.end_variable, f"{c.start_component}.{c.start_variable}") for c in self.connections
                            if c.end_component == name]
             unit.inputs += [(variable, signal) for signal, component, variable in self.targets if component == name]
@@ -332,7 +337,7 @@ class Master:
     # --- running ------------------------------------------------------------------------------------
     def columns(self):
         """The recorded columns after time: every Real output as component.variable, then the signals."""
-        return ([f"{name}.{port_name}" for name, unit in self.units.items() for port_name, _ in unit.outputs]
+        return ([f"{name}.{port_name}" for name, unit in self.units.items() for port_name, _ in unit.outputs + unit.counts]
                 + [signal.name for signal in self.system.signals])
 
     def _logger(self, unit):
@@ -373,7 +378,7 @@ class Master:
             if port is None:  # ignored by the component's map
                 continue
             variable = port.variable
-            setter = {"Real": "setReal", "Boolean": "setBoolean"}.get(variable.type, "setInteger")
+            setter = {"Real": "setReal", "Boolean": "setBoolean", "String": "setString"}.get(variable.type, "setInteger")
             self._call(unit, k, time, setter, [variable.valueReference],
                        [port.to_fmu(value) if variable.type == "Real" else value])
 
@@ -445,6 +450,10 @@ class Master:
             read = self._call(unit, k, t, "getReal", [p.variable.valueReference for _, p in unit.outputs])
             for (name, port), value in zip(unit.outputs, read):
                 values[f"{unit.name}.{name}"] = port.from_fmu(value)
+        if unit.counts:
+            read = self._call(unit, k, t, "getInteger", [p.variable.valueReference for _, p in unit.counts])
+            for (name, _), value in zip(unit.counts, read):
+                values[f"{unit.name}.{name}"] = value
 
     def _free(self):
         for unit in self.units.values():

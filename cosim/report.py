@@ -48,7 +48,7 @@ def report(out_dir, log=print):
     figures; returns (measured metrics by scenario, [(claim, measured text, holds)])."""
     out_dir = Path(out_dir)
     data = tomllib.loads(REPORT_DATA.read_text(encoding="utf-8"))
-    names = scenario.names()
+    names = [name for name in scenario.names() if not scenario.load(name).annotations.get("hardware")]
     measured, results, systems = {}, {}, {}
     started = time.monotonic()
     for number, name in enumerate(names, start=1):
@@ -66,7 +66,7 @@ def report(out_dir, log=print):
     claims = [(claim, *evaluate(claim, measured, results)) for claim in data["claims"]]
 
     lines = ["# Gantry crane co-simulation report", "",
-             "Every scenario of `crane-cosim list`, run with the project's FMUs by the co-simulation master "
+             "Every simulated scenario of `crane-cosim list`, run with the project's FMUs by the co-simulation master "
              "(Gauss-Seidel, 5 ms). Metrics as in the paper's Table 1; `settling` is the time after which "
              "|x - x_d| stays within 1 % of the final target.", "",
              "## Table 1 for every scenario", "",

@@ -22,7 +22,7 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 ANNOTATION = "org.gantry-crane-fmus.cosim"
 SETTINGS = "{urn:gantry-crane-fmus:cosim}Settings"  # the annotation's element, its text JSON
 FMU_TYPE = "application/x-fmu-sharedlibrary"
-_TYPES = {bool: "Boolean", int: "Integer", float: "Real"}
+_TYPES = {bool: "Boolean", int: "Integer", float: "Real", str: "String"}
 
 for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("cosim", "urn:gantry-crane-fmus:cosim")):
     ET.register_namespace(prefix, uri)
@@ -78,7 +78,7 @@ def write(master, path):
                 if port.variable.type == "Real":
                     value = port.to_fmu(float(value))
                 parameter = ET.SubElement(parameters, _q(SSV, "Parameter"), name=port.variable.name)
-                text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
+                text = ("true" if value else "false") if isinstance(value, bool) else value if isinstance(value, str) else repr(value)
                 ET.SubElement(parameter, _q(SSV, _TYPES[type(value)]), value=text)
     connections = ET.SubElement(element, _q(SSD, "Connections"))
     for c in master.connections:
@@ -185,6 +185,8 @@ def _value(node, where):
             if text not in ("true", "false", "1", "0"):
                 raise ValueError(text)
             return text in ("true", "1")
+        if kind == "String":
+            return text if text is not None else ""
     except (TypeError, ValueError):
         raise ConfigurationError([f"{where}: value {text!r} is not a valid {kind}"]) from None
     raise ConfigurationError([f"{where}: parameter type {kind} is not supported"])

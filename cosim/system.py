@@ -84,7 +84,7 @@ class System:
 
 
 def parse_value(text):
-    """A value from text: true/false, an integer, or a float."""
+    """A value from text: true/false, an integer, a float, or else the text itself."""
     lowered = text.lower()
     if lowered in ("true", "false"):
         return lowered == "true"
@@ -95,7 +95,7 @@ def parse_value(text):
     try:
         return float(text)
     except ValueError:
-        raise ConfigurationError([f"value {text!r} is not a number or true/false"]) from None
+        return text
 
 
 def read_document(path, what, parse, parse_error, format_name):

@@ -45,7 +45,9 @@ PYTHONFMU_BINARIES = Path(pythonfmu.__file__).resolve().parent / "resources" / "
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 
 #: the project's packages, whose absolute imports are made relative when packed
-PROJECT_PACKAGES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "pythonfmu")
+PROJECT_PACKAGES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "testbed", "pythonfmu")
+#: what a model package needs beyond crane/ and the framework: package -> [(package, modules)]
+EXTRA_SOURCES = {"fmu_testbed": [("testbed", ("__init__.py", "protocol.py"))]}
 #: the runtime part of the framework and of pythonfmu (build-time modules stay out of FMUs)
 FRAMEWORK_RUNTIME = ("__init__.py", "units.py", "variables.py", "model.py")
 PYTHONFMU_RUNTIME = ("fmi2slave.py", "enums.py", "variables.py", "logmsg.py", "default_experiment.py",
@@ -94,8 +96,10 @@ def packed_sources(model_module):
     """{path inside the unique package: source text} for one model module, e.g. 'fmu_plant.crane_plant'."""
     package = model_module.split(".")[0]
     files = {}
-    for folder, names in ((PROJECT_ROOT / "crane", None), (PROJECT_ROOT / "fmu_framework", FRAMEWORK_RUNTIME),
-                          (PROJECT_ROOT / package, None)):
+    folders = [(PROJECT_ROOT / "crane", None), (PROJECT_ROOT / "fmu_framework", FRAMEWORK_RUNTIME),
+               (PROJECT_ROOT / package, None)]
+    folders += [(PROJECT_ROOT / extra, modules) for extra, modules in EXTRA_SOURCES.get(package, [])]
+    for folder, names in folders:
         for path in sorted(folder.glob("*.py")):
             if names is None or path.name in names:
                 files[f"{folder.name}/{path.name}"] = path.read_text(encoding="utf-8")

@@ -12,11 +12,11 @@ import math
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave
-from pythonfmu.variables import Boolean, Integer, Real
+from pythonfmu.variables import Boolean, Integer, Real, String
 
 #: the FMI type through which each kind is read and written
-_FMI_TYPE = {"Real": "Real", "Boolean": "Boolean", "Enumeration": "Integer"}
-_PYTHONFMU_CLASS = {"Real": Real, "Boolean": Boolean, "Enumeration": Integer}
+_FMI_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Enumeration": "Integer", "String": "String"}
+_PYTHONFMU_CLASS = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "Enumeration": Integer, "String": String}
 
 #: modes of the FMI 2.0 co-simulation state machine in which each variability may be set
 _SETTABLE = {
@@ -53,7 +53,7 @@ class Model(Fmi2Slave):
             if variable.causality != "output":
                 setattr(self, variable.name, variable.start)
             else:
-                setattr(self, variable.name, 0.0 if variable.kind == "Real" else variable.start)
+                setattr(self, variable.name, {"Real": 0.0, "Integer": 0}.get(variable.kind, variable.start))
             fmi_variable = _PYTHONFMU_CLASS[variable.kind](
                 variable.name,
                 causality=Fmi2Causality[variable.causality],
@@ -172,6 +172,9 @@ class Model(Fmi2Slave):
     def get_boolean(self, vrs):
         return self._read(vrs, "Boolean", bool)
 
+    def get_string(self, vrs):
+        return self._read(vrs, "String", str)
+
     def set_real(self, vrs, values):
         self._write(vrs, values, "Real", float)
 
@@ -180,3 +183,6 @@ class Model(Fmi2Slave):
 
     def set_boolean(self, vrs, values):
         self._write(vrs, values, "Boolean", bool)
+
+    def set_string(self, vrs, values):
+        self._write(vrs, values, "String", str)

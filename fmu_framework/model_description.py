@@ -58,6 +58,12 @@ def model_description(model_class, guid_seed, version):
                 element.set("start", repr(float(variable.start)))
             if variable.unit not in used_units:
                 used_units.append(variable.unit)
+        elif variable.kind == "Integer":
+            element = scalar.find("Integer")
+            for attribute in ("min", "max"):
+                bound = getattr(variable, attribute)
+                if not math.isinf(bound):
+                    element.set(attribute, str(int(bound)))
         elif variable.kind == "Enumeration":
             old = scalar.find("Integer")
             scalar.remove(old)

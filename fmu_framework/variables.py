@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from .units import UNITS
 
 CAUSALITIES = ("parameter", "input", "output")
-KINDS = ("Real", "Boolean", "Enumeration")
+KINDS = ("Real", "Integer", "Boolean", "Enumeration", "String")
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ class Variable:
         "fixed" (settable before fmi2ExitInitializationMode only), "tunable" or "continuous";
         by default "fixed" for parameters and "continuous" for inputs and outputs.
     kind : str
-        "Real", "Boolean" or "Enumeration".
+        "Real", "Integer", "Boolean", "Enumeration" or "String".
     items : tuple of str
         The item names of an Enumeration, valued 1, 2, ...
     depends_on : tuple of str
@@ -70,6 +70,10 @@ class Variable:
             return "one of " + ", ".join(f"{i + 1} ({name})" for i, name in enumerate(self.items))
         if self.kind == "Boolean":
             return "true or false"
+        if self.kind == "String":
+            return "a non-empty text"
+        if self.kind == "Integer":
+            return f"an integer in [{self.min:g}, {self.max:g}]"
         unit = "" if self.unit == "1" else f" {self.unit}"
         if math.isinf(self.min) and math.isinf(self.max):
             return "a finite number" + (f" in {self.unit}" if unit else "")
@@ -82,5 +86,11 @@ class Variable:
                 return f"{self.name} = {value!r} refused: {self.description} must be {self.allowed()}"
         elif self.kind == "Enumeration":
             if not 1 <= value <= len(self.items):
+                return f"{self.name} = {value!r} refused: {self.description} must be {self.allowed()}"
+        elif self.kind == "Integer":
+            if not self.min <= value <= self.max:
+                return f"{self.name} = {value!r} refused: {self.description} must be {self.allowed()}"
+        elif self.kind == "String":
+            if not value:
                 return f"{self.name} = {value!r} refused: {self.description} must be {self.allowed()}"
         return None

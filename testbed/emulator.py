@@ -32,7 +32,8 @@ REALTIME_RATE = 1000.0  # [Hz], the real-time integration rate
 @dataclass
 class Faults:
     """Injected faults: ``drop`` a fraction of answers, ``delay`` each answer [s], stop answering
-    after ``silent_after`` commands (None: never)."""
+    after ``silent_after`` answers (None: never; the commands still act, as when the return
+    path of the link fails)."""
 
     drop: float = 0.0
     delay: float = 0.0
@@ -121,8 +122,6 @@ class Emulator:
             self.counters["invalid"] += 1
             log.debug("dropped a datagram from %s: %s", address, error)
             return
-        if self.faults.silent_after is not None and self.counters["answered"] >= self.faults.silent_after:
-            return
         with self._lock:
             self.last_command = time.monotonic()
             tripped = self.watchdog_tripped
@@ -142,6 +141,8 @@ class Emulator:
             if tripped:
                 log.info("command %d after the watchdog trip: drive enabled again", command.sequence)
                 self.watchdog_tripped = False
+        if self.faults.silent_after is not None and self.counters["answered"] >= self.faults.silent_after:
+            return  # silent: commands still act, answers never leave
         self.counters["answered"] += 1
         self._send(answer, address)
 

@@ -14,7 +14,8 @@ def test_list_names_every_scenario():
     done = cosim("list")
     assert done.returncode == 0
     lines = done.stdout.strip().splitlines()
-    assert len(lines) == 12 and lines[0].startswith("e1-energy") and "Fig. 6" in lines[0]
+    assert len(lines) == 13 and lines[0].startswith("e1-energy") and "Fig. 6" in lines[0]
+    assert any(line.startswith("hil-e1-proposed") for line in lines)
 
 
 def test_run_with_overrides_and_jacobi(tmp_path):

@@ -108,6 +108,7 @@ def test_fmus_instantiated_again_and_again_in_one_process(fmus):
               "    for path in sys.argv[1:]:\n"
               "        simulate_fmu(path, stop_time=0.01)\n"
               "print('done')\n")
-    result = subprocess.run([sys.executable, "-c", script, *map(str, fmus.values())], capture_output=True, text=True)
+    simulated = [fmus[name] for name in ("CranePlant", "CraneController", "EnergyController")]
+    result = subprocess.run([sys.executable, "-c", script, *map(str, simulated)], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.strip() == "done"

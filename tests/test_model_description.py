@@ -9,7 +9,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-MODELS = ("CranePlant", "CraneController", "EnergyController")
+MODELS = ("CranePlant", "CraneController", "EnergyController", "CraneTestbed")
 
 
 def _xml(path):
@@ -32,7 +32,7 @@ def test_every_real_has_an_si_unit_and_angles_show_degrees(fmus, model):
     for scalar in root.find("ModelVariables"):
         real = scalar.find("Real")
         if real is None:
-            assert scalar.find("Boolean") is not None or scalar.find("Enumeration") is not None
+            assert any(scalar.find(kind) is not None for kind in ("Boolean", "Enumeration", "Integer", "String"))
             continue
         assert real.get("unit") in units, scalar.get("name")
         assert scalar.get("description"), scalar.get("name")
@@ -47,10 +47,12 @@ def test_fmpy_info_shows_a_unit_for_every_port(fmus):
     for model in MODELS:
         result = subprocess.run([sys.executable, "-m", "fmpy", "info", str(fmus[model])],
                                 capture_output=True, text=True, check=True)
-        ports = [line.split() for line in result.stdout.splitlines() if line.split()[1:2] in (["input"], ["output"])]
+        rows = {line.split()[0]: line.split() for line in result.stdout.splitlines() if line.split()}
+        ports = [v for v in read_model_description(fmus[model]).modelVariables
+                 if v.causality in ("input", "output") and v.type == "Real"]
         assert ports
-        for fields in ports:
-            assert any(unit in fields for unit in ("m", "m/s", "rad", "rad/s", "N")), fields
+        for variable in ports:
+            assert variable.unit in rows[variable.name], (model, variable.name)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -73,8 +75,8 @@ def test_structure_and_default_experiment(fmus, model):
     inputs = {v.name for v in description.modelVariables if v.causality == "input"}
     for unknown in description.outputs:
         names = {v.name for v in unknown.dependencies}
-        # controllers feed their inputs through; the plant's outputs are states (no feed-through)
-        assert names == (set() if model == "CranePlant" else inputs)
+        # controllers feed their inputs through; a plant's outputs are states (no feed-through)
+        assert names == (inputs if model.endswith("Controller") else set())
 
 
 def test_saturation_is_an_enumeration(fmus):

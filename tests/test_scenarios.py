@@ -21,10 +21,14 @@ def _metrics(report, name):
     return json.loads((report[0] / "runs" / name / "metrics.json").read_text())
 
 
+PAPER = [name for name in scenario.names() if not name.startswith("hil-")]
+
+
 def test_every_scenario_ran_and_the_report_was_written(report):
     out, stdout = report
-    assert len(scenario.names()) == 12
-    for name in scenario.names():
+    assert len(PAPER) == 12
+    assert not (out / "runs" / "hil-e1-proposed").exists()  # needs a testbed
+    for name in PAPER:
         for produced in ("results.csv", "metrics.json", "plot.png"):
             assert (out / "runs" / name / produced).is_file(), (name, produced)
         assert f"] {name}" in stdout  # progress, one line per scenario
@@ -53,7 +57,7 @@ def test_the_proposed_law_uses_less_energy(report, proposed, baseline):
     assert _metrics(report, proposed)["energy"] < _metrics(report, baseline)["energy"]
 
 
-@pytest.mark.parametrize("name", scenario.names())
+@pytest.mark.parametrize("name", PAPER)
 def test_every_final_position_within_1_cm(report, name):
     metrics = _metrics(report, name)
     target = 0.6 if name.startswith("e") else {"xd1": 1.0, "xd4": 4.0}.get(name[-3:], 2.0)

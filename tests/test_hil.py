@@ -1,0 +1,67 @@
+"""The hardware-in-the-loop path on loopback: the master steps the CraneTestbed bridge FMU
+against the lockstep emulator, closes the E1 loop from encoder positions, survives lost answers
+and stops cleanly, keeping its rows, when the testbed goes silent."""
+import threading
+
+import numpy as np
+import pytest
+
+from cosim import project_fmus, runner, scenario
+from cosim.runner import RunFailed
+from cosim_helpers import results
+from testbed.emulator import Emulator, Faults
+
+
+@pytest.fixture
+def emulator():
+    running = []
+
+    def start(**kwargs):
+        server = Emulator(**kwargs)
+        thread = threading.Thread(target=server.serve, daemon=True)
+        thread.start()
+        running.append((server, thread))
+        return server
+    yield start
+    for server, thread in running:
+        server.stop()
+        thread.join(2.0)
+
+
+def _system(port, stop_time=20.0):
+    system = scenario.load("hil-e1-proposed", project_fmus.resolve)
+    system.components["plant"].parameters["port"] = port
+    system.stop_time = stop_time
+    return system
+
+
+def test_lockstep_loop_reaches_the_target_from_encoder_positions(emulator, tmp_path):
+    server = emulator()
+    metrics = runner.run(_system(server.address[1]), tmp_path)
+    # E1 in simulation with measured rates: x_f 0.603 m, theta_max 7.0 deg; here the rates are
+    # estimated from 0.1 mm / 0.1 deg encoders
+    assert metrics["x_f"] == pytest.approx(0.6, abs=0.01)
+    assert metrics["theta_max_deg"] == pytest.approx(7.0, abs=1.0)
+    run = results(tmp_path / "results.csv")
+    assert np.all(run["plant.x_dot"] == 0.0)  # an encoder-only testbed: the controller estimated them
+    assert run["plant.lost_answers"][-1] == 0
+    assert server.counters["answered"] == 4002  # initialization, 4000 steps, the zero force of fmi2Terminate
+
+
+def test_ten_percent_lost_answers_are_survived_and_counted(emulator, tmp_path):
+    server = emulator(faults=Faults(drop=0.1, seed=7))
+    metrics = runner.run(_system(server.address[1], stop_time=5.0), tmp_path)
+    lost = results(tmp_path / "results.csv")["plant.lost_answers"][-1]
+    assert lost == server.counters["dropped_by_fault"] and 60 < lost < 140  # about 10 % of 1001
+    assert metrics["x_f"] > 0.3  # and the loop went on
+
+
+def test_a_silent_testbed_stops_the_run_with_a_clear_error_keeping_the_rows(emulator, tmp_path):
+    server = emulator(faults=Faults(silent_after=300))
+    with pytest.raises(RunFailed) as failure:
+        runner.run(_system(server.address[1]), tmp_path)
+    message = str(failure.value)
+    assert "stopped at step 299" in message and "did not answer at t = 1.495 s" in message
+    assert f"127.0.0.1:{server.address[1]}" in message and "4 attempts of 0.05 s each" in message
+    assert len(results(tmp_path / "results.csv")) == 300  # the points t_0 .. t_299 before the failed step
+    assert server.force == 0.0  # the bridge commanded zero force when it gave up
