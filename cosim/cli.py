@@ -74,7 +74,8 @@ def command_run(args):
     out = args.out or RESULTS / system.name
     print(f"{system.name}: {system.description}")
 
-    summary = runner.run(system, out, args.algorithm, base_dir, progress=_progress if sys.stderr.isatty() else None)
+    summary = runner.run(system, out, args.algorithm, base_dir, progress=_progress if sys.stderr.isatty() else None,
+                         real_time=args.real_time, on_overrun=args.on_overrun)
     if sys.stderr.isatty():
         print("\r" + " " * 12 + "\r", end="", file=sys.stderr)
     if summary:
@@ -118,6 +119,9 @@ def main(argv=None):
     run.add_argument("--stop-time", type=float, metavar="T", help="stop time [s]")
     run.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
+    run.add_argument("--real-time", action="store_true", help="pace every step to the wall clock (hardware in the loop)")
+    run.add_argument("--on-overrun", choices=("warn", "abort"), default="warn",
+                     help="in real time, what a step that starts late does (default %(default)s)")
     run.set_defaults(handler=command_run)
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP system (.ssp archive or .ssd)")
     export.add_argument("scenario", nargs="?", help="a scenario name or .toml file")

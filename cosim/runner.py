@@ -31,7 +31,8 @@ def _versions():
     return found
 
 
-def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, command=None):
+def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, command=None, real_time=False,
+        on_overrun="warn"):
     """Run ``system`` and write its results into ``out_dir``; returns the metrics (or None when the
     system declares no metric roles).
 
@@ -39,7 +40,7 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     nothing behind. Raises ``system.ConfigurationError`` for a system that cannot run and
     ``RunFailed`` when an FMU fails during the run (results.csv is then kept).
     """
-    master = Master(system, algorithm, base_dir)
+    master = Master(system, algorithm, base_dir, real_time, on_overrun)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("metrics.json", "plot.png"):
@@ -56,10 +57,13 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     results = np.genfromtxt(results_path, delimiter=",", names=True, deletechars="", dtype=float)
     roles = system.annotations.get("metrics")
     summary = metrics.from_results(results, roles, system.step) if roles else None
+    if real_time:
+        summary = {**(summary or {}), "real_time": master.overruns()}
     settings = {
         "system": system.name,
         "description": system.description,
         "algorithm": algorithm,
+        "real_time": real_time,
         "step": system.step,
         "stop_time": system.stop_time,
         "components": {name: {"fmu": c.source, "sha256": _sha256(c.source), "parameters": c.parameters}

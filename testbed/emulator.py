@@ -9,9 +9,11 @@ Two clocks:
   deterministic, for tests; it is the sampled-data loop of the simulated plant.
 - **realtime**: the crane is integrated at 1 kHz on the wall clock with the latest force, as
   hardware is; a COMMAND is answered at once with the latest state (so the bridge's outputs
-  after a step are the state at the step's start plus the round trip). With no valid command for
+  after a step are the state at the step's start plus the round trip). From the first valid
+  command on, a silence of ``watchdog`` seconds sets the force to zero and raises WATCHDOG. With no valid command for
   ``watchdog`` seconds the force is set to zero and the WATCHDOG flag raised until the next one.
 """
+import gc
 import logging
 import math
 import random
@@ -77,6 +79,7 @@ class Emulator:
         self.force = 0.0
         self.last_command = time.monotonic()
         self.watchdog_tripped = False
+        self.armed = False  # the watchdog watches from the first valid command on
         self.answers = {}  # lockstep: sequence -> the STATE sent, for retries
         self.counters = {"answered": 0, "invalid": 0, "foreign": 0, "repeated": 0, "dropped_by_fault": 0,
                          "watchdog_trips": 0}
@@ -124,6 +127,7 @@ class Emulator:
             return
         with self._lock:
             self.last_command = time.monotonic()
+            self.armed = True
             tripped = self.watchdog_tripped
             if self.settings.clock == "lockstep":
                 if command.sequence in self.answers:
@@ -152,12 +156,13 @@ class Emulator:
         while not self._stop.is_set():
             deadline += period
             with self._lock:
-                if not self.watchdog_tripped and time.monotonic() - self.last_command > self.settings.watchdog:
+                silence = time.monotonic() - self.last_command
+                if self.armed and not self.watchdog_tripped and silence > self.settings.watchdog:
                     self.watchdog_tripped = True
                     self.counters["watchdog_trips"] += 1
                     self.force = 0.0
-                    log.warning("watchdog: no valid command for %.0f ms, drive force set to zero",
-                                1000 * self.settings.watchdog)
+                    log.warning("watchdog: no valid command for %.1f ms (limit %.0f ms), drive force set to zero",
+                                1000 * silence, 1000 * self.settings.watchdog)
                 self._advance(period, self.force)
             pause = deadline - time.monotonic()
             if pause > 0:
@@ -169,6 +174,7 @@ class Emulator:
         """Answer commands until ``stop()``; in real time the crane moves meanwhile."""
         worker = None
         if self.settings.clock == "realtime":
+            gc.disable()  # no collector pauses in the 1 kHz loop or before an answer
             self.last_command = time.monotonic()
             worker = threading.Thread(target=self._realtime, daemon=True)
             worker.start()
@@ -183,4 +189,5 @@ class Emulator:
             self._stop.set()
             if worker is not None:
                 worker.join()
+                gc.enable()
             self.socket.close()

@@ -105,6 +105,8 @@ def test_dropped_answers_and_a_silent_testbed(serve):
 
 def test_realtime_watchdog_zeroes_the_force_within_50_ms(serve):
     emulator, client = serve(settings=Settings(clock="realtime", rates=True))
+    time.sleep(0.1)
+    assert emulator.counters["watchdog_trips"] == 0  # armed by the first command only
     _ask(client, emulator, 1, 0.005, 15.0)
     time.sleep(0.2)  # no command for 200 ms
     assert emulator.counters["watchdog_trips"] == 1 and emulator.force == 0.0
