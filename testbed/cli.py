@@ -28,6 +28,7 @@ def main(argv=None):
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default %(default)s)")
     parser.add_argument("--port", type=int, default=47800, help="UDP port (default %(default)s; 0: any)")
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="realtime")
+    parser.add_argument("--peer", metavar="HOST:PORT", help="serve only datagrams from this address (default: any)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE", help="a plant parameter (M, m, l, g, F_r0, epsilon, k_r)")
     parser.add_argument("--x-resolution", type=float, default=1e-4, help="cart encoder resolution [m]")
     parser.add_argument("--theta-resolution", type=float, default=0.1, help="swing encoder resolution [deg]")
@@ -45,10 +46,16 @@ def main(argv=None):
             parser.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
     if not 0.0 <= args.drop < 1.0:
         parser.error(f"--drop must be in [0, 1), got {args.drop}")
+    peer = None
+    if args.peer:
+        host, _, port = args.peer.rpartition(":")
+        if not host or not port.isdigit():
+            parser.error(f"--peer {args.peer!r}: expected HOST:PORT")
+        peer = (host, int(port))
     logging.basicConfig(level=logging.INFO, format="crane-testbed: %(message)s")
     settings = Settings(_plant(args.set), args.x_resolution, math.radians(args.theta_resolution), args.noise_x,
                         math.radians(args.noise_theta), args.rates, args.clock, args.watchdog)
-    emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port)
+    emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port, peer)
     signal.signal(signal.SIGTERM, lambda *_: emulator.stop())
     print(f"crane-testbed: {args.clock} emulator listening on {emulator.address[0]}:{emulator.address[1]}", flush=True)
     try:

@@ -184,7 +184,13 @@ class Emulator:
                     data, address = self.socket.recvfrom(2048)
                 except socket.timeout:
                     continue
-                self._handle(data, address)
+                except OSError as error:  # e.g. an ICMP error for an earlier answer: keep serving
+                    log.debug("receive failed: %s", error)
+                    continue
+                try:
+                    self._handle(data, address)
+                except OSError as error:
+                    log.warning("cannot answer %s: %s", address, error)
         finally:
             self._stop.set()
             if worker is not None:

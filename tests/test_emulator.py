@@ -114,3 +114,14 @@ def test_realtime_watchdog_zeroes_the_force_within_50_ms(serve):
     assert state.flags & protocol.WATCHDOG  # raised until this command
     assert not emulator.watchdog_tripped
     assert emulator.time > 0.15  # the crane moved on the wall clock
+
+
+def test_datagrams_from_another_address_are_dropped(serve):
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger.bind(("127.0.0.1", 0))
+    emulator, client = serve(peer=None)
+    emulator.peer = client.getsockname()
+    stranger.sendto(protocol.encode_command(protocol.Command(1, 0.005, 1.0)), emulator.address)
+    assert _ask(client, emulator, 2, 0.005, 0.0).sequence == 2
+    assert emulator.counters["foreign"] == 1
+    stranger.close()

@@ -9,6 +9,7 @@ import pytest
 from cosim import project_fmus, runner, scenario
 from cosim.runner import RunFailed
 from cosim_helpers import results
+from testbed import protocol
 from testbed.emulator import Emulator, Faults
 
 
@@ -65,3 +66,29 @@ def test_a_silent_testbed_stops_the_run_with_a_clear_error_keeping_the_rows(emul
     assert f"127.0.0.1:{server.address[1]}" in message and "4 attempts of 0.05 s each" in message
     assert len(results(tmp_path / "results.csv")) == 300  # the points t_0 .. t_299 before the failed step
     assert server.force == 0.0  # the bridge commanded zero force when it gave up
+
+
+class _JunkFirst(Emulator):
+    """A lockstep emulator that sends random datagrams and stale answers before each real one."""
+
+    def _send(self, state, address):
+        for _ in range(3):
+            self.socket.sendto(self.random.randbytes(self.random.choice([0, 12, 28, 59, 60, 61, 200])), address)
+        stale = protocol.State((state.sequence - 1) % 2 ** 32, 0.0, 9.0, 9.0, 0.0, 0.0, 0)  # an earlier sequence
+        self.socket.sendto(protocol.encode_state(stale), address)
+        super()._send(state, address)
+
+
+def test_the_bridge_discards_malformed_and_stale_datagrams(tmp_path):
+    server = _JunkFirst(faults=Faults(seed=11))
+    thread = threading.Thread(target=server.serve, daemon=True)
+    thread.start()
+    try:
+        metrics = runner.run(_system(server.address[1], stop_time=2.0), tmp_path)
+    finally:
+        server.stop()
+        thread.join(2.0)
+    run = results(tmp_path / "results.csv")
+    assert run["plant.discarded"][-1] >= 4 * 400  # every junk and stale datagram, counted
+    assert run["plant.x"].max() < 1.0  # and none of them was taken for a state (the stale ones say 9 m)
+    assert metrics["x_f"] > 0.1
