@@ -1,5 +1,6 @@
 """``crane-cosim``: the command line over the cosim library (argument parsing only)."""
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -148,5 +149,20 @@ def main(argv=None):
         return 1
 
 
+def entry():
+    """The ``crane-cosim`` command: ``main``, then an exit that skips the interpreter's teardown.
+
+    With pythonfmu's native library loaded, interpreter teardown has, now and then, ended in a
+    heap-corruption abort ("corrupted double-linked list") after all work was done and written
+    (three times in about forty runs here; the cause is inside pythonfmu's library and not yet
+    found). The command's output is complete before it, so the process ends with os._exit once
+    its streams are flushed, and its exit code says what ``main`` said.
+    """
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
