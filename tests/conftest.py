@@ -1,6 +1,7 @@
 """Fixtures shared by the tests: the FMUs, built once per test session."""
 import os
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -8,6 +9,24 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import build_fmus  # noqa: E402
+
+
+@pytest.fixture
+def start_emulator():
+    """Start testbed emulators in threads: ``start_emulator(**Emulator arguments)``; all stop after the test."""
+    from testbed.emulator import Emulator
+    running = []
+
+    def start(**kwargs):
+        server = Emulator(**kwargs)
+        thread = threading.Thread(target=server.serve, daemon=True)
+        thread.start()
+        running.append((server, thread))
+        return server
+    yield start
+    for server, thread in running:
+        server.stop()
+        thread.join(2.0)
 
 
 @pytest.fixture(scope="session")

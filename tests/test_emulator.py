@@ -2,7 +2,6 @@
 and malformed datagrams that never crash it."""
 import math
 import socket
-import threading
 import time
 
 import pytest
@@ -18,22 +17,15 @@ from testbed.emulator import Emulator, Faults, Settings
 
 
 @pytest.fixture
-def serve():
-    running = []
-
+def serve(start_emulator):
+    """An emulator and a client socket bound to loopback."""
     def start(**kwargs):
-        emulator = Emulator(**kwargs)
-        thread = threading.Thread(target=emulator.serve, daemon=True)
-        thread.start()
-        running.append((emulator, thread))
+        emulator = start_emulator(**kwargs)
         client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         client.bind(("127.0.0.1", 0))
         client.settimeout(1.0)
         return emulator, client
-    yield start
-    for emulator, thread in running:
-        emulator.stop()
-        thread.join(2.0)
+    return start
 
 
 def _ask(client, emulator, sequence, t, force):

@@ -14,19 +14,8 @@ from testbed.emulator import Emulator, Faults
 
 
 @pytest.fixture
-def emulator():
-    running = []
-
-    def start(**kwargs):
-        server = Emulator(**kwargs)
-        thread = threading.Thread(target=server.serve, daemon=True)
-        thread.start()
-        running.append((server, thread))
-        return server
-    yield start
-    for server, thread in running:
-        server.stop()
-        thread.join(2.0)
+def emulator(start_emulator):
+    return start_emulator
 
 
 def _system(port, stop_time=20.0):
