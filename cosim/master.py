@@ -98,9 +98,15 @@ class _Unit:
     log: list = field(default_factory=list)
     feedthrough: bool = False
     problems: list = field(default_factory=list)  # what its map names that it lacks
-    inputs: list = field(default_factory=list)    # [(variable, "component.output" or signal)] set at every point
+    inputs: list = field(default_factory=list)    # [(port, "component.output" or signal)] set at every point
     outputs: list = field(default_factory=list)   # Real outputs (name, port), read at every point
     counts: list = field(default_factory=list)    # Integer outputs (name, port), recorded as numbers
+    # resolved once, for the per-step path: value references and the keys of the values table
+    input_refs: list = field(default_factory=list)
+    output_refs: list = field(default_factory=list)
+    output_keys: list = field(default_factory=list)
+    count_refs: list = field(default_factory=list)
+    count_keys: list = field(default_factory=list)
 
 
 def _load(component):
@@ -301,9 +307,14 @@ class Master:
         for name, unit in self.units.items():
             unit.outputs = [(n, p) for n, p in unit.ports.items() if p.variable.causality == "output" and p.variable.type == "Real"]
             unit.counts = [(n, p) for n, p in unit.ports.items() if p.variable.causality == "output" and p.variable.type == "Integer"]
-            unit.inputs = [(c.end_variable, f"{c.start_component}.{c.start_variable}") for c in self.connections
-                           if c.end_component == name]
-            unit.inputs += [(variable, signal) for signal, component, variable in self.targets if component == name]
+            unit.inputs = [(unit.ports[c.end_variable], f"{c.start_component}.{c.start_variable}")
+                           for c in self.connections if c.end_component == name]
+            unit.inputs += [(unit.ports[variable], signal) for signal, component, variable in self.targets if component == name]
+            unit.input_refs = [port.variable.valueReference for port, _ in unit.inputs]
+            unit.output_refs = [port.variable.valueReference for _, port in unit.outputs]
+            unit.output_keys = [f"{name}.{port_name}" for port_name, _ in unit.outputs]
+            unit.count_refs = [port.variable.valueReference for _, port in unit.counts]
+            unit.count_keys = [f"{name}.{port_name}" for port_name, _ in unit.counts]
 
     def _check_port(self, component, variable, causality, where):
         unit = self.units.get(component)
@@ -500,19 +511,16 @@ class Master:
 
     def _write(self, unit, values, k, t):
         if unit.inputs:
-            ports = [unit.ports[variable] for variable, _ in unit.inputs]
-            self._call(unit, k, t, "setReal", [p.variable.valueReference for p in ports],
-                       [p.to_fmu(values[source]) for p, (_, source) in zip(ports, unit.inputs)])
+            self._call(unit, k, t, "setReal", unit.input_refs, [p.to_fmu(values[source]) for p, source in unit.inputs])
 
     def _read(self, unit, values, k, t):
         if unit.outputs:
-            read = self._call(unit, k, t, "getReal", [p.variable.valueReference for _, p in unit.outputs])
-            for (name, port), value in zip(unit.outputs, read):
-                values[f"{unit.name}.{name}"] = port.from_fmu(value)
+            read = self._call(unit, k, t, "getReal", unit.output_refs)
+            for key, (_, port), value in zip(unit.output_keys, unit.outputs, read):
+                values[key] = port.from_fmu(value)
         if unit.counts:
-            read = self._call(unit, k, t, "getInteger", [p.variable.valueReference for _, p in unit.counts])
-            for (name, _), value in zip(unit.counts, read):
-                values[f"{unit.name}.{name}"] = value
+            read = self._call(unit, k, t, "getInteger", unit.count_refs)
+            values.update(zip(unit.count_keys, read))
 
     def _free(self):
         for unit in self.units.values():
