@@ -62,5 +62,5 @@ class Controller(model.Model):
                                   self.k_r, self.F_a_limit if self.use_force_limit else None)
 
     def step(self, current_time, step_size):
-        self.compute_outputs()  # the rates at this sample, from the inputs set for it
+        self.refresh()  # the rates at this sample, from the inputs set for it
         self.previous = (self.x, self.theta, *self.rates, step_size)

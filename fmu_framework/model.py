@@ -49,6 +49,7 @@ class Model(Fmi2Slave):
         self.mode = "instantiated"
         self._by_reference = {}
         self._stale = True
+        self._plans = {}  # see _read and _write
         for variable in self.VARIABLES:
             if variable.causality != "output":
                 setattr(self, variable.name, variable.start)
@@ -123,45 +124,89 @@ class Model(Fmi2Slave):
                           f"{_FMI_TYPE[variable.kind]}, not {fmi_type}")
         return variable
 
-    def _read(self, references, fmi_type, convert):
+    def refresh(self):
+        """Compute the outputs if an input, a parameter or the state changed since the last time."""
         if self._stale:
             self.compute_outputs()
             self._stale = False
-        values = []
+
+    # An importer asks for the same value references at every step. The checks that depend on
+    # the references alone (known, of the right type, settable in this mode) are therefore done
+    # once per list of references and the answer kept as a plan. A call with a plan only
+    # converts and range-checks its values; a refused value takes the checked path, which logs it.
+    def _read(self, references, fmi_type, convert):
+        self.refresh()
+        plan = self._plans.get((fmi_type, *references))
+        if plan is None:
+            return self._read_checked(references, fmi_type, convert)
+        return [convert(self._fetch(variable)) for variable in plan]
+
+    def _read_checked(self, references, fmi_type, convert):
+        values, plan = [], []
         for reference in references:
             try:
                 variable = self._variable(reference, fmi_type)
             except Refused as refusal:
                 self.refuse(f"fmi2Get{fmi_type}: {refusal}")
                 values.append(convert(0))
+                plan = None
                 continue
-            value = getattr(self, variable.name)
-            if variable.kind == "Enumeration":
-                value = variable.items.index(value) + 1
-            values.append(convert(value))
+            values.append(convert(self._fetch(variable)))
+            if plan is not None:
+                plan.append(variable)
+        if plan is not None:
+            self._plans[(fmi_type, *references)] = plan
         return values
 
     def _write(self, references, values, fmi_type, convert):
+        plan = self._plans.get((fmi_type, self.mode, *references))
+        if plan is None:
+            return self._write_checked(references, values, fmi_type, convert)
+        converted = [convert(value) for value in values]
+        for variable, value in zip(plan, converted):
+            if variable.problem(value):
+                return self._write_checked(references, values, fmi_type, convert)
+        for variable, value in zip(plan, converted):
+            self._store(variable, value)
+        self._stale = True
+
+    def _write_checked(self, references, values, fmi_type, convert):
+        plan = []
         for reference, value in zip(references, values):
             try:
-                variable = self._variable(reference, fmi_type)
-                if variable.causality == "output":
-                    raise Refused(f"{variable.name} is an output; it cannot be set")
-                if self.mode not in _SETTABLE[variable.variability]:
-                    raise Refused(f"{variable.name} is a {variable.variability} {variable.causality}; "
-                                  f"it can be set in {' or '.join(_SETTABLE[variable.variability])} "
-                                  f"mode, not in {self.mode} mode")
-                value = convert(value)
-                problem = variable.problem(value)
-                if problem:
-                    raise Refused(problem)
+                variable = self._settable(reference, fmi_type)
             except Refused as refusal:
                 self.refuse(f"fmi2Set{fmi_type}: {refusal}")
+                plan = None
                 continue
-            if variable.kind == "Enumeration":
-                value = variable.items[value - 1]
-            setattr(self, variable.name, value)
+            if plan is not None:
+                plan.append(variable)
+            value = convert(value)
+            problem = variable.problem(value)
+            if problem:
+                self.refuse(f"fmi2Set{fmi_type}: {problem}")
+                continue
+            self._store(variable, value)
             self._stale = True
+        if plan is not None:
+            self._plans[(fmi_type, self.mode, *references)] = plan
+
+    def _settable(self, reference, fmi_type):
+        variable = self._variable(reference, fmi_type)
+        if variable.causality == "output":
+            raise Refused(f"{variable.name} is an output; it cannot be set")
+        if self.mode not in _SETTABLE[variable.variability]:
+            raise Refused(f"{variable.name} is a {variable.variability} {variable.causality}; "
+                          f"it can be set in {' or '.join(_SETTABLE[variable.variability])} "
+                          f"mode, not in {self.mode} mode")
+        return variable
+
+    def _fetch(self, variable):
+        value = getattr(self, variable.name)
+        return variable.items.index(value) + 1 if variable.kind == "Enumeration" else value
+
+    def _store(self, variable, value):
+        setattr(self, variable.name, variable.items[value - 1] if variable.kind == "Enumeration" else value)
 
     def get_real(self, vrs):
         return self._read(vrs, "Real", float)
