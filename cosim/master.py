@@ -21,17 +21,18 @@ their parameters, the connections and the input signals.
 import difflib
 import gc
 import math
-import shutil
 import sys
 import time as wall
 from dataclasses import dataclass, field
 
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import calloc, free, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+from . import scratch
 from . import signals as signal_sources
+from .exchange import CallFailed, Exchange
 from .system import ConfigurationError, Connection
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -101,12 +102,7 @@ class _Unit:
     inputs: list = field(default_factory=list)    # [(port, "component.output" or signal)] set at every point
     outputs: list = field(default_factory=list)   # Real outputs (name, port), read at every point
     counts: list = field(default_factory=list)    # Integer outputs (name, port), recorded as numbers
-    # resolved once, for the per-step path: value references and the keys of the values table
-    input_refs: list = field(default_factory=list)
-    output_refs: list = field(default_factory=list)
-    output_keys: list = field(default_factory=list)
-    count_refs: list = field(default_factory=list)
-    count_keys: list = field(default_factory=list)
+    exchange: Exchange = None  # the per-step calls, bound at instantiation
 
 
 def _load(component):
@@ -310,11 +306,6 @@ class Master:
             unit.inputs = [(unit.ports[c.end_variable], f"{c.start_component}.{c.start_variable}")
                            for c in self.connections if c.end_component == name]
             unit.inputs += [(unit.ports[variable], signal) for signal, component, variable in self.targets if component == name]
-            unit.input_refs = [port.variable.valueReference for port, _ in unit.inputs]
-            unit.output_refs = [port.variable.valueReference for _, port in unit.outputs]
-            unit.output_keys = [f"{name}.{port_name}" for port_name, _ in unit.outputs]
-            unit.count_refs = [port.variable.valueReference for _, port in unit.counts]
-            unit.count_keys = [f"{name}.{port_name}" for port_name, _ in unit.counts]
 
     def _check_port(self, component, variable, causality, where):
         unit = self.units.get(component)
@@ -378,7 +369,7 @@ class Master:
 
     def _instantiate(self):
         for name, unit in self.units.items():
-            unit.unzip_dir = extract(unit.path)
+            unit.unzip_dir = scratch.fmu_folder(unit.path)
             callbacks = fmi2CallbackFunctions()
             callbacks.logger = self._logger(unit)
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -390,6 +381,11 @@ class Master:
                 unit.slave.instantiate(callbacks=callbacks)
             except Exception:
                 raise StepFailure(f"{name}: fmi2Instantiate of {unit.path} failed{self._last_log(unit)}", 0, 0.0) from None
+            unit.exchange = Exchange(
+                unit.slave,
+                [(source, port) for port, source in unit.inputs],
+                [(f"{name}.{n}", port) for n, port in unit.outputs],
+                [(f"{name}.{n}", port) for n, port in unit.counts])
 
     @staticmethod
     def _last_log(unit):
@@ -399,9 +395,11 @@ class Master:
         try:
             return getattr(unit.slave, function)(*args)
         except FMICallException as failure:
-            raise StepFailure(f"{unit.name}: fmi2{function[0].upper()}{function[1:]} returned "
-                              f"{_STATUS[failure.status] if 0 <= failure.status < 6 else failure.status} "
-                              f"at step {k}, t = {time:.6g} s{self._last_log(unit)}", k, time) from None
+            raise self._failure(unit, f"fmi2{function[0].upper()}{function[1:]}", failure.status, k, time) from None
+
+    def _failure(self, unit, function, status, k, time):
+        return StepFailure(f"{unit.name}: {function} returned {_STATUS[status] if 0 <= status < 6 else status} "
+                           f"at step {k}, t = {time:.6g} s{self._last_log(unit)}", k, time)
 
     def _set_start_values(self, unit, parameters, k, time):
         for variable_name, value in parameters.items():
@@ -464,7 +462,7 @@ class Master:
                 if k == steps:
                     break
                 for unit in self.units.values():
-                    self._call(unit, k, t, "doStep", t, h)
+                    self._step(unit, k, t, h)
                 if not gauss_seidel:
                     for unit in self.units.values():
                         self._read(unit, values, k + 1, t + h)
@@ -510,17 +508,22 @@ class Master:
                 "overrun_tolerance": limit}
 
     def _write(self, unit, values, k, t):
-        if unit.inputs:
-            self._call(unit, k, t, "setReal", unit.input_refs, [p.to_fmu(values[source]) for p, source in unit.inputs])
+        try:
+            unit.exchange.write(values)
+        except CallFailed as failure:
+            raise self._failure(unit, failure.function, failure.status, k, t) from None
 
     def _read(self, unit, values, k, t):
-        if unit.outputs:
-            read = self._call(unit, k, t, "getReal", unit.output_refs)
-            for key, (_, port), value in zip(unit.output_keys, unit.outputs, read):
-                values[key] = port.from_fmu(value)
-        if unit.counts:
-            read = self._call(unit, k, t, "getInteger", unit.count_refs)
-            values.update(zip(unit.count_keys, read))
+        try:
+            unit.exchange.read(values)
+        except CallFailed as failure:
+            raise self._failure(unit, failure.function, failure.status, k, t) from None
+
+    def _step(self, unit, k, t, h):
+        try:
+            unit.exchange.step(t, h)
+        except CallFailed as failure:
+            raise self._failure(unit, failure.function, failure.status, k, t) from None
 
     def _free(self):
         for unit in self.units.values():
@@ -530,7 +533,4 @@ class Master:
                 except Exception:  # a failed FMU may not free cleanly; the run's outcome stands
                     pass
                 unit.slave = None
-            if unit.unzip_dir:
-                shutil.rmtree(unit.unzip_dir, ignore_errors=True)
-                unit.unzip_dir = ""
 
