@@ -4,7 +4,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import project_fmus, runner, scenario
+from . import project_fmus, runner, scenario, scratch
 from .master import ALGORITHMS
 from .system import ConfigurationError
 
@@ -159,6 +159,7 @@ def entry():
     its streams are flushed, and its exit code says what ``main`` said.
     """
     code = main()
+    scratch.remove_all()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

@@ -6,14 +6,12 @@ same-name rule) and the default experiment. What it has no element for (the comm
 step, input signals no FMU produces, metric roles) goes into one annotation of type
 ``ANNOTATION``, as JSON, so the system reads back whole; other tools ignore it.
 """
-import atexit
 import json
-import shutil
-import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path, PurePosixPath
 
+from . import scratch
 from .system import Component, ConfigurationError, Connection, Signal, System
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -167,8 +165,7 @@ def _extract(path):
                 raise ConfigurationError([f"{path}: member {member!r} would be written outside the extraction folder"])
         if "SystemStructure.ssd" not in archive.namelist():
             raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
-        folder = tempfile.mkdtemp(prefix="ssp_")
-        atexit.register(shutil.rmtree, folder, True)
+        folder = scratch.folder("ssp_")
         archive.extractall(folder)
     return Path(folder) / "SystemStructure.ssd"
 

@@ -121,14 +121,31 @@ def entry_module(unique, model_module, class_name):
     issue 228). The first statements take one reference per run, which balances that release.
     It must be a bare reference count, not a container holding the namespace: the garbage
     collector would see more holders than references and free live objects.
+
+    The search runs the source with the module's globals and a new dict for its locals, which
+    it never releases, and takes the class it finds among those locals. A class statement
+    would make a new class at every instantiation and keep it alive (two per E1 run); the
+    class is therefore defined once, at the import, and later runs bind the same class in
+    their locals. pythonfmu also puts the resources folder at the front of ``sys.path`` at
+    every instantiation; the module keeps one entry of it. So a process that instantiates the
+    FMU thousands of times stays flat.
     """
     package, _, module = model_module.rpartition(".")
     return (f'"""Entry module of the {class_name} FMU, written by the build (see build.entry_module)."""\n'
             "import ctypes as _ctypes\n"
             "_ctypes.pythonapi.Py_IncRef(_ctypes.py_object(globals()))\n"
-            f"from {unique}.{package} import {module} as _packed\n\n\n"
-            f"class {class_name}(_packed.{class_name}):\n"
-            f"    __doc__ = _packed.{class_name}.__doc__\n")
+            "import os as _os, sys as _sys\n"
+            "_resources = _os.path.dirname(_os.path.abspath(__file__))\n"
+            "while _sys.path.count(_resources) > 1:\n"
+            "    _sys.path.remove(_resources)\n"
+            f"from {unique}.{package} import {module} as _packed\n\n"
+            "try:\n"
+            f"    {class_name}\n"
+            "except NameError:  # the import: define the class\n"
+            f"    class {class_name}(_packed.{class_name}):\n"
+            f"        __doc__ = _packed.{class_name}.__doc__\n"
+            "else:  # pythonfmu's search at an instantiation: show it the class defined at the import\n"
+            f"    {class_name} = {class_name}\n")
 
 
 def compile_status_layer(platform, destination):

@@ -9,6 +9,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import build_fmus  # noqa: E402
+from cosim import scratch  # noqa: E402
 
 
 @pytest.fixture
@@ -47,6 +48,7 @@ def pytest_unconfigure(config):
     """End the test process without the interpreter's teardown, as crane-cosim does (see
     cosim.cli.entry): the results are reported by now. The teardown of processes that load the
     FMUs stays under test in test_instances.py (a subprocess that must exit cleanly)."""
+    scratch.remove_all()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(_exit_status[0])

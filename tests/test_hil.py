@@ -2,6 +2,7 @@
 against the lockstep emulator, closes the E1 loop from encoder positions, survives lost answers
 and stops cleanly, keeping its rows, when the testbed goes silent."""
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -54,7 +55,11 @@ def test_a_silent_testbed_stops_the_run_with_a_clear_error_keeping_the_rows(emul
     assert "stopped at step 299" in message and "did not answer at t = 1.495 s" in message
     assert f"127.0.0.1:{server.address[1]}" in message and "4 attempts of 0.05 s each" in message
     assert len(results(tmp_path / "results.csv")) == 300  # the points t_0 .. t_299 before the failed step
-    assert server.force == 0.0  # the bridge commanded zero force when it gave up
+    # the bridge commanded zero force when it gave up; the emulator's thread takes it in its own time
+    deadline = time.monotonic() + 2.0
+    while server.force != 0.0 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert server.force == 0.0
 
 
 class _JunkFirst(Emulator):

@@ -1,0 +1,45 @@
+"""Folders this process extracts archives into, removed when it ends.
+
+An FMU is extracted once per process and archive version, and every run in the process uses
+that folder. Extracting afresh for each run loads another copy of the FMU's libraries each
+time, because pythonfmu's library is never unloaded: about 1 MiB of resident memory per E1
+run, without bound over a study of thousands of runs.
+
+``atexit`` does not run in a process that ends with ``os._exit`` (crane-cosim does, see
+``cosim.cli.entry``); such a process calls ``remove_all`` first.
+"""
+import atexit
+import os
+import shutil
+import tempfile
+
+from fmpy import extract
+
+_FOLDERS = []
+_FMUS = {}  # (real path, size, modification time) -> folder
+
+
+def folder(prefix):
+    """A new empty folder, removed at exit [path]."""
+    path = tempfile.mkdtemp(prefix=prefix)
+    _FOLDERS.append(path)
+    return path
+
+
+def fmu_folder(path):
+    """The folder the FMU archive at ``path`` is extracted to, once per version of the file."""
+    stat = os.stat(path)
+    key = (os.path.realpath(path), stat.st_size, stat.st_mtime_ns)
+    if key not in _FMUS:
+        _FMUS[key] = extract(path, folder("fmu_"))
+    return str(_FMUS[key])
+
+
+def remove_all():
+    """Remove every folder made by ``folder``."""
+    while _FOLDERS:
+        shutil.rmtree(_FOLDERS.pop(), ignore_errors=True)
+    _FMUS.clear()
+
+
+atexit.register(remove_all)
