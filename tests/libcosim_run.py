@@ -1,13 +1,18 @@
 """Run an SSP system in libcosim (libcosimpy) at 5 ms and print the samples of the named
-variables as JSON: python libcosim_run.py SYSTEM.ssp STOP_TIME component.variable ..."""
+variables as JSON: python libcosim_run.py SYSTEM.ssp STOP_TIME component.variable ...
+
+"seconds" holds the wall time of the setup (reading the SSP, loading and instantiating the FMUs)
+and of the simulation, for the benchmark."""
 import json
 import sys
+import time
 
 from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimEnums import CosimVariableType
 from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
 log_output_level(CosimLogLevel.ERROR)
+started = time.perf_counter()
 ex = CosimExecution.from_ssp_file(sys.argv[1], step_size=5_000_000)
 obs = CosimObserver.create_time_series(buffer_size=5000)
 ex.add_observer(obs)
@@ -18,8 +23,10 @@ for key in sys.argv[3:]:
     table = {v.name.decode(): v.reference for v in ex.slave_variables(index)}
     obs.start_time_series(index, table[variable], CosimVariableType.REAL)
     refs[key] = (index, table[variable])
+setup = time.perf_counter() - started
+started = time.perf_counter()
 ex.simulate_until(int(float(sys.argv[2]) * 1e9))
-out = {}
+out = {"seconds": {"setup": setup, "simulate": time.perf_counter() - started}}
 for key, (index, ref) in refs.items():
     times, steps, values = obs.time_series_real_samples(index, ref, from_step=0, sample_count=5000)
     out[key] = {"steps": list(steps), "values": list(values)}

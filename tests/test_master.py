@@ -5,33 +5,18 @@ import pytest
 
 from cosim import runner, scenario
 from crane import parameters
-from crane.integrate import advance
-from crane.laws import actuator_force, proposed_force
-from crane.plant import state_derivative
+from crane.closed_loop import proposed_loop
 from cosim_helpers import E1_BODY, results, write_scenario
 from fmu_plant.crane_plant import MAX_SUBSTEPS
 
 H = 0.005
 STEPS = 4000
-P = parameters.TESTBED
-G = parameters.PROPOSED_TESTBED_GAINS
-
-
-def _force(state):
-    x, x_dot, theta, theta_dot = state
-    F = proposed_force(x - 0.6, theta, x_dot, theta_dot, G["k_p"], G["alpha"], G["kappa"], P["M"], P["m"], P["l"], P["g"])
-    return actuator_force(F, x_dot, True, P["F_r0"], P["epsilon"], P["k_r"])
 
 
 def _plain_loop(delay):
     """E1 in plain Python: the force over [t_k, t_k+h] from the state at t_(k - delay)."""
-    args = (P["M"], P["m"], P["l"], P["g"], P["F_r0"], P["epsilon"], P["k_r"])
-    states = [(0.0, 0.0, 0.0, 0.0)]
-    forces = []
-    for k in range(STEPS):
-        F_a = _force(states[max(k - delay, 0)])
-        forces.append(F_a)
-        states.append(advance(lambda y: state_derivative(y, F_a, *args), states[-1], H, 1e-10, 1e-10, MAX_SUBSTEPS)[0])
+    states, forces = proposed_loop(parameters.TESTBED, parameters.PROPOSED_TESTBED_GAINS, 0.6, STEPS, H,
+                                   1e-10, MAX_SUBSTEPS, delay)
     return np.array(states), np.array(forces)
 
 

@@ -1,0 +1,407 @@
+"""Performance benchmark (not a test): what a 20 s crane run costs, and where the time goes.
+
+    pip install -e '.[test]'          # libcosimpy and scipy, as for the tests
+    python bench/performance.py [--repeats 7] [--memory-runs 200] [--before REF]
+
+1. The e1-proposed closed loop (20 s at 5 ms) five ways: (a) plain Python over the project's
+   own law and plant functions with the plant's integrator settings, no FMI; (b) the master
+   with the two FMUs, Gauss-Seidel; (c) the master, Jacobi; (d) libcosim on the SSP that
+   export-ssp writes; (e) fmpy's SSP runner on the same SSP. Median, min and max of the wall
+   time over the repeats, and the ratio of each median to (a)'s.
+2. The latency of each doStep call of the controller and of the plant through fmpy's
+   FMU2Slave in the same loop: p50, p99, max.
+3. The peak memory of one run and the resident memory over consecutive runs in one process.
+4. The trajectories of (b) with the sources at REF (before the speed-ups) and now.
+
+Prints the tables and writes them to bench/RESULTS.md with the machine and the versions. The
+figures belong to the machine that measured them, so RESULTS.md is not committed.
+"""
+import argparse
+import ctypes
+import importlib.metadata
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+import tracemalloc
+from datetime import datetime, timezone
+from io import BytesIO
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from cosim import project_fmus, scenario, ssp  # noqa: E402
+from cosim.master import Master  # noqa: E402
+from crane import parameters  # noqa: E402
+from crane.closed_loop import proposed_loop  # noqa: E402
+from fmu_plant.crane_plant import MAX_SUBSTEPS  # noqa: E402
+
+SCENARIO = "e1-proposed"
+#: the last commit before the speed-ups of issue 6: what "before" means in section 4
+BEFORE = "795afad"
+STATES = ("x", "x_dot", "theta", "theta_dot")
+LIBCOSIM_RUN = ROOT / "tests" / "libcosim_run.py"
+
+
+def _system():
+    return scenario.load(SCENARIO, project_fmus.resolve)
+
+
+def _seconds(function):
+    started = time.perf_counter()
+    result = function()
+    return time.perf_counter() - started, result
+
+
+def _recorded_run(system, algorithm):
+    """One master run; returns the plant's states at every point as an array."""
+    rows = []
+    master = Master(system, algorithm)
+    columns = master.columns()
+    master.run(lambda t, values: rows.append(values))
+    index = [columns.index(f"plant.{name}") for name in STATES]
+    return np.array(rows)[:, index]
+
+
+def _plain(system):
+    steps = int(round(system.stop_time / system.step))
+    states, _ = proposed_loop(parameters.TESTBED, parameters.PROPOSED_TESTBED_GAINS, 0.6, steps, system.step,
+                              1e-10, MAX_SUBSTEPS)
+    return np.array(states)
+
+
+def _libcosim(archive, stop_time):
+    done = subprocess.run([sys.executable, str(LIBCOSIM_RUN), str(archive), str(stop_time),
+                           *(f"plant.{name}" for name in STATES)], capture_output=True, text=True, check=True)
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    seconds = out["seconds"]["setup"] + out["seconds"]["simulate"]
+    steps = np.array(out["plant.x"]["steps"])
+    trajectory = np.zeros((steps.max() + 1, len(STATES)))  # the rest state at t_0, which it does not observe
+    trajectory[steps] = np.column_stack([out[f"plant.{name}"]["values"] for name in STATES])
+    return seconds, trajectory
+
+
+def _fmpy_ssp(archive, stop_time, step):
+    from fmpy.ssp.simulation import simulate_ssp
+    result = simulate_ssp(str(archive), stop_time=stop_time, step_size=step)
+    # fmpy records each row after the step from t; shift by one point to compare at t_k
+    return np.vstack([np.zeros(len(STATES)), np.column_stack([result[f"plant.{n}"] for n in STATES])])
+
+
+def closed_loop(repeats, scratch, parts):
+    """Section 1: {way: (times [s], trajectory)}, and the parts of (b)'s time, measured in turn
+    with the ways so that a slow spell of the machine hits every figure alike."""
+    system = _system()
+    archive = ssp.write(Master(system), scratch / "e1.ssp")
+    ways = {
+        "(a) plain Python, no FMI": lambda: _seconds(lambda: _plain(system)),
+        "(b) master, Gauss-Seidel": lambda: _seconds(lambda: _recorded_run(system, "gauss-seidel")),
+        "(c) master, Jacobi": lambda: _seconds(lambda: _recorded_run(system, "jacobi")),
+        "(d) libcosim on the SSP": lambda: _libcosim(archive, system.stop_time),
+        "(e) fmpy's SSP runner": lambda: _seconds(lambda: _fmpy_ssp(archive, system.stop_time, system.step)),
+    }
+    ways.update({name: (lambda part=part: _seconds(part)) for name, part in parts.items()})
+    found = {name: ([], None) for name in ways}
+    for k in range(repeats):
+        for name, way in ways.items():
+            seconds, trajectory = way()
+            found[name] = (found[name][0] + [seconds], trajectory)
+        print(f"  closed loop: repeat {k + 1} of {repeats} done", file=sys.stderr)
+    return ({name: found.pop(name) for name in list(found) if name not in parts},
+            {name: statistics.median(found[name][0]) for name in parts})
+
+
+def _median_seconds(function, repeats):
+    return statistics.median(_seconds(function)[0] for _ in range(repeats))
+
+
+def parts_of_the_run(steps):
+    """Where (b)'s time goes: the parts that can be run apart, as functions of no argument, and
+    the time of one call through the FMI boundary that does nothing [s] (median)."""
+    from fmu_controller.crane_controller import CraneController
+    from fmu_plant.crane_plant import CranePlant
+    from crane.integrate import advance
+    from crane.plant import state_derivative
+    system = _system()
+    p, h = parameters.TESTBED, system.step
+    _, forces = proposed_loop(p, parameters.PROPOSED_TESTBED_GAINS, 0.6, steps, h, 1e-10, MAX_SUBSTEPS)
+    args = (p["M"], p["m"], p["l"], p["g"], p["F_r0"], p["epsilon"], p["k_r"])
+
+    def physics():
+        y = (0.0, 0.0, 0.0, 0.0)
+        for F_a in forces:
+            y = advance(lambda z: state_derivative(z, F_a, *args), y, h, 1e-10, 1e-10, MAX_SUBSTEPS)[0]
+
+    def model_classes():
+        """The master's Gauss-Seidel sequence of calls on the model classes, no FMI between."""
+        plant, controller = CranePlant(instance_name="plant"), CraneController(instance_name="controller")
+        vr = [{v.name: r for r, v in model._by_reference.items()} for model in (plant, controller)]
+        measured, into_controller = [vr[0][n] for n in (*STATES, "F_r")], [vr[1][n] for n in STATES]
+        F_a_controller, F_a_plant = [vr[1]["F_a"], vr[1]["F"]], [vr[0]["F_a"]]
+        controller.set_real([vr[1]["x_d"]], [0.6])
+        for model in (plant, controller):
+            model.enter_initialization_mode()
+            model.exit_initialization_mode()
+        for k in range(steps):
+            controller.set_real(into_controller, plant.get_real(measured)[:4])
+            plant.set_real(F_a_plant, controller.get_real(F_a_controller)[:1])
+            controller.do_step(k * h, h)
+            plant.do_step(k * h, h)
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from fmi_instance import Instance
+    from cosim.exchange import _REAL_CALL
+    boundary = []
+    for name in ("plant", "controller"):
+        instance = Instance(system.components[name].source, name)
+        get_real = _REAL_CALL(("fmi2GetReal", instance.slave.dll))
+        refs, values = (ctypes.c_uint * 1)(), (ctypes.c_double * 1)()
+        calls = 20000
+
+        def empty_calls():
+            for _ in range(calls):
+                get_real(instance.slave.component, refs, 0, values)
+        boundary.append(_median_seconds(empty_calls, 5) / calls)
+        instance.slave.freeInstance()
+    return {"physics": physics, "model classes": model_classes}, statistics.mean(boundary)
+
+
+class _Loop:
+    """E1 driven through fmpy's FMU2Slave calls, timing every doStep (section 2)."""
+
+    def __init__(self, system):
+        sys.path.insert(0, str(ROOT / "tests"))
+        from fmi_instance import Instance
+        self.plant = Instance(system.components["plant"].source, "plant")
+        self.controller = Instance(system.components["controller"].source, "controller")
+
+    def run(self, steps, h):
+        plant, controller = self.plant, self.controller
+        for instance in (plant, controller):
+            instance.slave.setupExperiment(startTime=0.0)
+            instance.slave.enterInitializationMode()
+            instance.slave.exitInitializationMode()
+        measured = [plant.vr[n] for n in STATES]
+        into_controller = [controller.vr[n] for n in STATES]
+        F_a_controller, F_a_plant = [controller.vr["F_a"]], [plant.vr["F_a"]]
+        controller.slave.setReal([controller.vr["x_d"]], [0.6])
+        times = {"controller": [], "plant": []}
+        clock = time.perf_counter_ns
+        for k in range(steps):
+            t = k * h
+            controller.slave.setReal(into_controller, plant.slave.getReal(measured))
+            plant.slave.setReal(F_a_plant, controller.slave.getReal(F_a_controller))
+            for name, instance in (("controller", controller), ("plant", plant)):
+                started = clock()
+                instance.slave.doStep(t, h)
+                times[name].append(clock() - started)
+        for instance in (plant, controller):
+            instance.slave.terminate()
+            instance.slave.freeInstance()
+        return times
+
+
+def call_latency():
+    system = _system()
+    steps = int(round(system.stop_time / system.step))
+    return _Loop(system).run(steps, system.step)
+
+
+def _rss():
+    """Resident memory of this process [bytes] (Linux /proc)."""
+    with open("/proc/self/statm") as statm:
+        return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def memory_worker(runs):
+    """Section 3, in a process of its own: JSON with tracemalloc's peak of one run and the
+    resident memory after each run."""
+    system = _system()
+    _recorded_run(system, "gauss-seidel")  # imports, first loads
+    tracemalloc.start()
+    _recorded_run(system, "gauss-seidel")
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss = []
+    for k in range(runs):
+        _recorded_run(system, "gauss-seidel")
+        rss.append(_rss())
+        if (k + 1) % 20 == 0:
+            print(f"  memory: run {k + 1} of {runs}", file=sys.stderr)
+    print(json.dumps({"python_peak": peak, "rss": rss}))
+
+
+def memory(runs):
+    done = subprocess.run([sys.executable, __file__, "--memory-worker", str(runs)], stdout=subprocess.PIPE,
+                          text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _run_tree(tree, out):
+    """crane-cosim run of the scenario with the sources in ``tree``; returns results.csv as an array."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    subprocess.run([sys.executable, "-m", "cosim.cli", "run", SCENARIO, "--out", str(out)], cwd=tree, env=env,
+                   check=True, stdout=subprocess.DEVNULL)
+    return np.genfromtxt(out / "results.csv", delimiter=",", names=True, deletechars="", dtype=float)
+
+
+def before_after(reference, scratch):
+    """Section 4: the largest difference of any recorded column between REF and now."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", reference], capture_output=True, check=True).stdout
+    tree = scratch / "before"
+    with tarfile.open(fileobj=BytesIO(archive)) as files:
+        files.extractall(tree, filter="data")
+    before = _run_tree(tree, scratch / "run-before")
+    now = _run_tree(ROOT, scratch / "run-now")
+    columns = [c for c in before.dtype.names if c in now.dtype.names]
+    return max(float(np.max(np.abs(before[c] - now[c]))) for c in columns), len(columns), len(before)
+
+
+def _percentile(values, q):
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(0, int(np.ceil(q / 100 * len(ordered))) - 1))]
+
+
+def _machine():
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = {"python": platform.python_version()}
+    for package in ("gantry-crane-fmus", "fmpy", "pythonfmu", "numpy", "libcosimpy"):
+        try:
+            versions[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return cpu, os.cpu_count(), versions
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=7, help="runs of each way (default 7; at least 5)")
+    parser.add_argument("--memory-runs", type=int, default=200, help="consecutive runs for the memory figure")
+    parser.add_argument("--before", default=BEFORE, help="git revision of the sources before the speed-ups")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "RESULTS.md")
+    parser.add_argument("--memory-worker", type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.memory_worker is not None:
+        return memory_worker(args.memory_worker)
+    if args.repeats < 5:
+        parser.error(f"--repeats {args.repeats}: the figures are medians of at least 5 runs")
+
+    lines = []
+
+    def say(line=""):
+        print(line)
+        lines.append(line)
+
+    cpu, cores, versions = _machine()
+    say("# Performance benchmark")
+    say()
+    say(f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC; {cpu}, {cores} cores; "
+        + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    say(f"Command: python bench/{Path(__file__).name} " + " ".join(sys.argv[1:]))
+    say()
+    with tempfile.TemporaryDirectory() as scratch:
+        scratch = Path(scratch)
+        system = _system()
+        steps = int(round(system.stop_time / system.step))
+        parts, empty_call = parts_of_the_run(steps)
+        ways, parts = closed_loop(args.repeats, scratch, parts)
+        say(f"## 1. {SCENARIO}, {steps} steps of 5 ms, {args.repeats} runs each")
+        say()
+        say("| way | median [s] | min [s] | max [s] | per step [us] | median / (a) | max difference of the states from (b) or (c) |")
+        say("|---|---|---|---|---|---|---|")
+        base = statistics.median(ways["(a) plain Python, no FMI"][0])
+        reference = {"(a)": "(b)", "(b)": "(a)", "(c)": "(d)", "(d)": "(c)", "(e)": "(c)"}
+        medians = {}
+        for name, (times, trajectory) in ways.items():
+            key = name[:3]
+            other = next(v[1] for n, v in ways.items() if n.startswith(reference[key]))
+            length = min(len(trajectory), len(other))
+            difference = float(np.max(np.abs(trajectory[:length] - other[:length])))
+            medians[key] = statistics.median(times)
+            say(f"| {name} | {medians[key]:.3f} | {min(times):.3f} | {max(times):.3f} | "
+                f"{medians[key] / steps * 1e6:.0f} | {medians[key] / base:.2f} | {difference:.1e} vs {reference[key]} |")
+        say()
+        calls = 6  # per step of (b): plant getReal, controller setReal, getReal, plant setReal, two doStep
+        fmus = parts["model classes"] - parts["physics"]
+        boundary = calls * steps * empty_call
+        master = medians["(b)"] - parts["model classes"] - boundary
+        say()
+        say("Where (b)'s time goes, per step (medians; the parts are measured apart, the master's part is the rest):")
+        say()
+        say("| part | per step [us] | share of (b) |")
+        say("|---|---|---|")
+        for label, seconds in (
+                ("the plant's physics (advance over E1's forces, as in (a))", parts["physics"]),
+                ("our FMU classes beyond the physics: checks, law, outputs (the same calls, in-process)", fmus),
+                (f"the FMI boundary: {calls} calls at {empty_call * 1e6:.2f} us each "
+                 "(ctypes, pythonfmu's C++ and its call into Python; an fmi2GetReal of no variable)", boundary),
+                ("the master: exchange, units, recording (the rest)", master)):
+            say(f"| {label} | {seconds / steps * 1e6:.1f} | {seconds / medians['(b)']:.0%} |")
+        say()
+        say("(d) is libcosim's setup and simulation inside its own process, Python start excluded. (e) applies "
+            "no SSP parameter bindings and sets every unconnected input to 0 at each step, so it runs E1 with "
+            "x_d = 0: the crane stays at rest (hence the difference); its time is that run's.")
+        say()
+        say("| target | measured | met |")
+        say("|---|---|---|")
+        for label, value, limit, better in (
+                ("(b) / (a) <= 3", medians["(b)"] / base, 3.0, "le"),
+                ("(d) / (b) >= 10", medians["(d)"] / medians["(b)"], 10.0, "ge"),
+                ("(e) / (b) >= 3", medians["(e)"] / medians["(b)"], 3.0, "ge")):
+            met = value <= limit if better == "le" else value >= limit
+            say(f"| {label} | {value:.2f} | {'yes' if met else 'no'} |")
+        say()
+
+        latency = call_latency()
+        say(f"## 2. doStep through fmpy, {steps} calls each")
+        say()
+        say("| FMU | p50 [us] | p99 [us] | max [us] | target p99 <= 50 us |")
+        say("|---|---|---|---|---|")
+        for name, times in latency.items():
+            p50, p99, top = (_percentile(times, q) / 1e3 for q in (50, 99, 100))
+            target = ("yes" if p99 <= 50 else "no") if name == "controller" else "-"
+            say(f"| {name} | {p50:.1f} | {p99:.1f} | {top:.1f} | {target} |")
+        say()
+
+        found = memory(args.memory_runs)
+        rss = np.array(found["rss"]) / 2**20
+        warm = min(20, len(rss) - 1)
+        slope = np.polyfit(np.arange(warm, len(rss)), rss[warm:], 1)[0] * 1024 if len(rss) - warm > 1 else 0.0
+        say(f"## 3. Memory, {args.memory_runs} consecutive runs of (b) in one process")
+        say()
+        say(f"- Python allocations at the peak of one run (tracemalloc): {found['python_peak'] / 2**20:.2f} MiB")
+        say(f"- resident memory after run 1: {rss[0]:.1f} MiB, after run {warm + 1}: {rss[warm]:.1f} MiB, "
+            f"after run {len(rss)}: {rss[-1]:.1f} MiB")
+        say(f"- growth from run {warm + 1} on (least squares): {slope:.1f} KiB per run")
+        say()
+
+        say(f"## 4. Results before ({args.before}) and after the speed-ups")
+        say()
+        try:
+            difference, columns, rows = before_after(args.before, scratch)
+            verdict = "agree to 1e-12" if difference <= 1e-12 else "DIFFER by more than 1e-12"
+            say(f"- crane-cosim run {SCENARIO}: {columns} columns x {rows} rows, largest difference "
+                f"{difference:.1e}: {verdict}")
+        except (subprocess.CalledProcessError, OSError) as error:
+            say(f"- not measured: the sources at {args.before} could not be run ({error})")
+    args.out.write_text("\n".join(lines) + "\n")
+    print(f"written to {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
