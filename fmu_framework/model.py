@@ -132,14 +132,16 @@ class Model(Fmi2Slave):
 
     # An importer asks for the same value references at every step. The checks that depend on
     # the references alone (known, of the right type, settable in this mode) are therefore done
-    # once per list of references and the answer kept as a plan. A call with a plan only
-    # converts and range-checks its values; a refused value takes the checked path, which logs it.
+    # once per list of references and the answer kept as a plan: the attribute names and, for
+    # a set, each variable's range check. A call with a plan only converts and range-checks its
+    # values; a refused value takes the checked path, which logs it. Enumerations, stored by
+    # item name, always take the checked path.
     def _read(self, references, fmi_type, convert):
         self.refresh()
-        plan = self._plans.get((fmi_type, *references))
-        if plan is None:
+        names = self._plans.get((fmi_type, *references))
+        if names is None:
             return self._read_checked(references, fmi_type, convert)
-        return [convert(self._fetch(variable)) for variable in plan]
+        return [convert(getattr(self, name)) for name in names]
 
     def _read_checked(self, references, fmi_type, convert):
         values, plan = [], []
@@ -152,8 +154,10 @@ class Model(Fmi2Slave):
                 plan = None
                 continue
             values.append(convert(self._fetch(variable)))
-            if plan is not None:
-                plan.append(variable)
+            if plan is not None and variable.kind != "Enumeration":
+                plan.append(variable.name)
+            else:
+                plan = None
         if plan is not None:
             self._plans[(fmi_type, *references)] = plan
         return values
@@ -162,12 +166,12 @@ class Model(Fmi2Slave):
         plan = self._plans.get((fmi_type, self.mode, *references))
         if plan is None:
             return self._write_checked(references, values, fmi_type, convert)
+        names, problems = plan
         converted = [convert(value) for value in values]
-        for variable, value in zip(plan, converted):
-            if variable.problem(value):
-                return self._write_checked(references, values, fmi_type, convert)
-        for variable, value in zip(plan, converted):
-            self._store(variable, value)
+        if any(problem(value) for problem, value in zip(problems, converted)):
+            return self._write_checked(references, values, fmi_type, convert)
+        for name, value in zip(names, converted):
+            setattr(self, name, value)
         self._stale = True
 
     def _write_checked(self, references, values, fmi_type, convert):
@@ -179,8 +183,10 @@ class Model(Fmi2Slave):
                 self.refuse(f"fmi2Set{fmi_type}: {refusal}")
                 plan = None
                 continue
-            if plan is not None:
+            if plan is not None and variable.kind != "Enumeration":
                 plan.append(variable)
+            else:
+                plan = None
             value = convert(value)
             problem = variable.problem(value)
             if problem:
@@ -189,7 +195,7 @@ class Model(Fmi2Slave):
             self._store(variable, value)
             self._stale = True
         if plan is not None:
-            self._plans[(fmi_type, self.mode, *references)] = plan
+            self._plans[(fmi_type, self.mode, *references)] = ([v.name for v in plan], [v.problem for v in plan])
 
     def _settable(self, reference, fmi_type):
         variable = self._variable(reference, fmi_type)

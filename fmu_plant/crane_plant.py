@@ -3,7 +3,6 @@
 A thin adapter: the physics is ``crane.plant.state_derivative``, the integration
 ``crane.integrate.advance``; the FMI side is ``fmu_framework.model.Model``.
 """
-import math
 
 from crane import contract, integrate, plant
 from crane.friction import friction_force
@@ -57,9 +56,7 @@ class CranePlant(model.Model):
             state, _ = integrate.advance(lambda y: plant.state_derivative(y, *args),
                                          (x, x_dot, theta, theta_dot), step_size,
                                          self.rel_tol, self.rel_tol, MAX_SUBSTEPS)
-        except integrate.IntegrationFailure as failure:
+        except integrate.IntegrationFailure as failure:  # also when the state stops being finite
             raise model.StepFailed(f"{failure} (F_a = {self.F_a:g} N, state {self.state})") from None
-        if not all(map(math.isfinite, state)):
-            raise model.StepFailed(f"the state became non-finite: {state}")
         self.state = state
         self.theta_dist_applied = self.theta_dist
