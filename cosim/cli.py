@@ -105,6 +105,96 @@ def command_report(args):
     return 0
 
 
+def _pool(args):
+    from .study import Pool
+    pool = Pool(args.workers, args.dask)
+    return pool
+
+
+def _metric_line(record):
+    if record["status"] != "ok":
+        return f"failed: {record['error']}"
+    return ", ".join(f"{name} {record[name]:.4g}" if record[name] is not None else f"{name} -"
+                     for name in ("x_f", "theta_max_deg", "theta_res_deg", "F_a_max", "energy", "settling_time"))
+
+
+def command_sweep(args):
+    from .study import check_parameters, progress_printer
+    from .sweep import parse_grid, sweep
+    grids = [parse_grid(text) for text in args.grid]
+    check_parameters(args.scenario, [name for name, _ in grids])  # also builds the FMUs before any worker starts
+    out = args.out or RESULTS / f"sweep-{Path(args.scenario).stem}"
+    with _pool(args) as pool:
+        print(f"sweep of {args.scenario} on {pool.describe()}, into {out}")
+        names, found = sweep(args.scenario, grids, out, pool, args.stop_time, progress_printer("sweep"))
+    for values, record in found:
+        print("  " + ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, values)) + ": " + _metric_line(record))
+    failed = sum(record["status"] != "ok" for _, record in found)
+    print(f"  {len(found)} runs, {failed} failed; every run in {out / 'runs.csv'}" +
+          (f", figure {out / 'sweep.png'}" if len(names) <= 2 else " (no figure for more than two parameters)"))
+    return 0
+
+
+def command_montecarlo(args):
+    from .montecarlo import SUMMARISED, montecarlo, parse_uncertain
+    from .study import check_parameters, progress_printer
+    uncertain = [parse_uncertain(text) for text in args.uncertain or []]
+    if not uncertain:
+        raise ConfigurationError(["name at least one --uncertain COMPONENT.PARAMETER=P%"])
+    controllers = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
+    for name in controllers or [args.scenario]:
+        check_parameters(name, [parameter for parameter, _ in uncertain])
+    out = args.out or RESULTS / f"montecarlo-{Path(args.scenario).stem}"
+    with _pool(args) as pool:
+        print(f"Monte Carlo of {args.scenario}: {args.samples} samples x {len(controllers or [1])} controllers "
+              f"on {pool.describe()}, into {out}")
+        result = montecarlo(args.scenario, args.samples, uncertain, out, pool, args.seed, controllers, args.swing_bound,
+                            args.stop_time, progress_printer("Monte Carlo"))
+    for controller, entry in result["controllers"].items():
+        print(f"  {controller}: {entry['runs']} runs, {entry['failed']} failed, "
+              f"{entry['within_swing_bound']:.0%} with max |theta| <= {args.swing_bound:g} deg")
+        for metric in SUMMARISED:
+            stats = entry[metric]
+            print(f"    {metric:14} " + ("-" if stats is None else
+                  f"mean {stats['mean']:.4g}  p5 {stats['p5']:.4g}  p50 {stats['p50']:.4g}  p95 {stats['p95']:.4g}"))
+    if "paired" in result:
+        paired = result["paired"]
+        print(f"  paired: {paired['first']} swings less than {paired['second']} in "
+              f"{paired['share_where_first_swings_less']:.0%} of {paired['pairs']} samples")
+    print(f"  every run in {out / 'runs.csv'}; {out / 'summary.json'}, figure {out / 'montecarlo.png'}")
+    return 0
+
+
+def command_tune(args):
+    from .study import check_parameters, progress_printer
+    from .tune import parse_constraint, tune
+    scenarios = [s.strip() for s in args.scenarios.split(",")]
+    params = [p.strip() for p in args.params.split(",")]
+    constraints = [parse_constraint(text) for text in args.constraint or []]
+    for name in scenarios:
+        check_parameters(name, params)
+    out = args.out or RESULTS / f"tune-{Path(scenarios[0]).stem}"
+    with _pool(args) as pool:
+        print(f"tuning {', '.join(params)} over {', '.join(scenarios)} on {pool.describe()}, into {out}")
+        result = tune(scenarios, params, constraints, out, pool, args.max_evaluations, args.stop_time,
+                      progress_printer("tune") if sys.stderr.isatty() else None)
+    print(f"  {result['evaluations']} evaluations; " + ("the best feasible point:" if result["feasible"] else
+          "no evaluated point meets every constraint; the least costly:"))
+    for name in params:
+        print(f"    {name:20} paper {result['paper'][name]:.6g}  tuned {result['tuned'][name]:.6g}")
+    for name, both in result["scenarios"].items():
+        print(f"  {name}\n    paper: {_metric_line(both['paper'])}\n    tuned: {_metric_line(both['tuned'])}")
+    print(f"  every run in {out / 'runs.csv'}; {out / 'tune.json'}, figure {out / 'tune.png'}")
+    return 0
+
+
+def _study_options(parser):
+    parser.add_argument("--out", type=Path, help="the study's folder; an existing one is resumed")
+    parser.add_argument("--workers", type=int, help="worker processes (default: the machine's cores)")
+    parser.add_argument("--dask", metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS, or 'local' for a LocalCluster")
+    parser.add_argument("--stop-time", type=float, metavar="T", help="stop time of every run [s]")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="crane-cosim", description="Co-simulation of the gantry crane FMUs.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -138,6 +228,29 @@ def main(argv=None):
     report = commands.add_parser("report", help="run every scenario and write a Markdown report with figures")
     report.add_argument("--out", type=Path, help="output folder (default: results/report)")
     report.set_defaults(handler=command_report)
+    sweep = commands.add_parser("sweep", help="the full grid of some start values; a CSV of every run and a figure")
+    sweep.add_argument("scenario")
+    sweep.add_argument("--grid", action="append", required=True, metavar="COMPONENT.PARAM=START:STOP:N")
+    _study_options(sweep)
+    sweep.set_defaults(handler=command_sweep)
+    montecarlo = commands.add_parser("montecarlo", help="Latin-hypercube samples of uncertain plant parameters")
+    montecarlo.add_argument("scenario")
+    montecarlo.add_argument("--samples", type=int, default=100)
+    montecarlo.add_argument("--uncertain", action="append", metavar="COMPONENT.PARAM=P%")
+    montecarlo.add_argument("--seed", type=int, default=1)
+    montecarlo.add_argument("--controllers", metavar="A,B",
+                            help="scenarios to compare on the same samples (default: the scenario); e.g. e1-proposed,e1-energy")
+    montecarlo.add_argument("--swing-bound", type=float, default=5.0, metavar="DEG",
+                            help="the summary's swing bound (default %(default)s deg)")
+    _study_options(montecarlo)
+    montecarlo.set_defaults(handler=command_montecarlo)
+    tune_parser = commands.add_parser("tune", help="search gains for the shortest transport time under constraints")
+    tune_parser.add_argument("--scenarios", required=True, metavar="A,B,...")
+    tune_parser.add_argument("--params", required=True, metavar="COMPONENT.PARAM,...")
+    tune_parser.add_argument("--constraint", action="append", metavar="METRIC<=LIMIT")
+    tune_parser.add_argument("--max-evaluations", type=int, default=60)
+    _study_options(tune_parser)
+    tune_parser.set_defaults(handler=command_tune)
     args = parser.parse_args(argv)
     try:
         return args.handler(args)
