@@ -1,5 +1,6 @@
 """``crane-cosim report``: every paper scenario, the Table 1 style table, the paper's claims
 beside the measured figures, and figures in the style of the paper's Figs. 1-4 and 6-8."""
+import shutil
 import time
 import tomllib
 from pathlib import Path
@@ -41,6 +42,58 @@ def evaluate(claim, measured, results):
 
 def _cell(value, fmt):
     return "-" if value is None else fmt.format(value)
+
+
+def studies(settings, out_dir, log):
+    """Run the report's Monte Carlo and tuning afresh; returns their Markdown lines."""
+    from .montecarlo import SUMMARISED, montecarlo
+    from .study import Pool
+    from .tune import parse_constraint, tune
+    mc, tuning = settings["montecarlo"], settings["tune"]
+    for folder in ("montecarlo", "tune"):
+        shutil.rmtree(out_dir / folder, ignore_errors=True)  # the report's studies are always fresh
+    with Pool() as pool:
+        log(f"Monte Carlo: {mc['samples']} samples x {len(mc['controllers'])} controllers on {pool.describe()}")
+        result = montecarlo(mc["scenario"], mc["samples"], list(mc["uncertain"].items()), out_dir / "montecarlo", pool,
+                            mc["seed"], mc["controllers"], mc["swing_bound"])
+        log(f"tuning {', '.join(tuning['params'])} over {', '.join(tuning['scenarios'])}")
+        tuned = tune(tuning["scenarios"], tuning["params"], [parse_constraint(c) for c in tuning["constraints"]],
+                     out_dir / "tune", pool, tuning["max_evaluations"])
+    spread = ", ".join(f"{name} +-{fraction:.0%}" for name, fraction in mc["uncertain"].items())
+    lines = ["", "## Monte Carlo: E1 with an uncertain load", "",
+             f"{mc['samples']} Latin-hypercube samples of the testbed plant ({spread} around the nominal values, seed "
+             f"{mc['seed']}), the same samples for both controllers; the controllers keep the nominal model "
+             "(`crane-cosim montecarlo`). Mean and 5th / 95th percentiles; `within` is the share of runs with "
+             f"max |θ| <= {mc['swing_bound']:g} deg.", "",
+             "| controller | runs | failed | within | " + " | ".join(SUMMARISED) + " |",
+             "|---|---|---|---|" + "---|" * len(SUMMARISED)]
+    for controller, entry in result["controllers"].items():
+        cells = ["-" if entry[m] is None else f"{entry[m]['mean']:.3g} ({entry[m]['p5']:.3g}-{entry[m]['p95']:.3g})"
+                 for m in SUMMARISED]
+        lines.append(f"| {controller} | {entry['runs']} | {entry['failed']} | {entry['within_swing_bound']:.0%} | "
+                     + " | ".join(cells) + " |")
+    if "paired" in result:
+        paired = result["paired"]
+        lines += ["", f"Paired: {paired['first']} swings less than {paired['second']} in "
+                  f"{paired['share_where_first_swings_less']:.0%} of the {paired['pairs']} samples (mean difference of "
+                  f"max |θ| {paired['mean_theta_max_difference_deg']:.2f} deg)."]
+    lines += ["", "![Monte Carlo](montecarlo/montecarlo.png)", "",
+              "## Tuned gains for G1", "",
+              f"`crane-cosim tune` (COBYLA, {tuned['evaluations']} evaluations of the three G1 scenarios at once): "
+              f"the shortest mean transport time to 1 % with {', '.join(tuned['constraints'])} in every scenario"
+              + ("." if tuned["feasible"] else "; no evaluated point met every constraint, the least costly is shown."),
+              "", "| gain | paper | tuned |", "|---|---|---|"]
+    lines += [f"| {name} | {tuned['paper'][name]:.4g} | {tuned['tuned'][name]:.4g} |" for name in tuned["paper"]]
+    lines += ["", "| scenario | gains | " + " | ".join(title for _, title, _ in COLUMNS) + " |",
+              "|---|---|" + "---|" * len(COLUMNS)]
+    for name, both in tuned["scenarios"].items():
+        for which in ("paper", "tuned"):
+            record = both[which]
+            cells = ([_cell(record[key], fmt) for key, _, fmt in COLUMNS] if record["status"] == "ok"
+                     else [f"failed: {record['error']}"] + [""] * (len(COLUMNS) - 1))
+            lines.append(f"| {name} | {which} | " + " | ".join(cells) + " |")
+    lines += ["", "![Tuned gains](tune/tune.png)"]
+    return lines
 
 
 def report(out_dir, log=print):
@@ -86,6 +139,7 @@ def report(out_dir, log=print):
     lines += ["", "## The paper's claims", "", "| claim | measured | holds |", "|---|---|---|"]
     for claim, text, holds in claims:
         lines.append(f"| {claim['text']} | {text} | {'yes' if holds else '**no**'} |")
+    lines += studies(data["studies"], out_dir, log)
     lines += ["", "## Figures", ""]
     for figure in data["figures"]:
         lines += [f"### {figure['title']}", "", f"![{figure['title']}]({figure['file']})", ""]

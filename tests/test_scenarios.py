@@ -82,3 +82,19 @@ def test_metrics_json_records_the_settings(report):
     assert set(metrics) >= {"x_f", "theta_max_deg", "theta_res_deg", "F_a_max", "energy", "settling_time"}
     run = results(report[0] / "runs" / "e1-proposed" / "results.csv")
     assert metrics["energy"] == pytest.approx(np.sum(run["controller.F_a"][:-1] ** 2) * 0.005, rel=1e-12)
+
+
+def test_the_report_has_a_paired_monte_carlo_of_e1_and_tuned_g1_gains(report):
+    """The Monte Carlo: the proposed law swings less than the baseline on every shared sample, as
+    the paper's E1/E2 ranking says; the tuning: feasible gains no slower than the paper's."""
+    out, _ = report
+    summary = json.loads((out / "montecarlo" / "summary.json").read_text())
+    assert set(summary["controllers"]) == {"e1-proposed", "e1-energy"}
+    assert summary["paired"]["share_where_first_swings_less"] == 1.0
+    tuned = json.loads((out / "tune" / "tune.json").read_text())
+    assert tuned["feasible"]
+    for both in tuned["scenarios"].values():
+        assert both["tuned"]["theta_max_deg"] <= 5.0 and both["tuned"]["F_a_max"] <= 20.0
+        assert both["tuned"]["settling_time"] <= both["paper"]["settling_time"]
+    text = (out / "report.md").read_text()
+    assert "## Monte Carlo: E1 with an uncertain load" in text and "## Tuned gains for G1" in text
