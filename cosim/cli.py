@@ -6,6 +6,7 @@ from pathlib import Path
 
 from . import project_fmus, runner, scenario, scratch
 from .master import ALGORITHMS
+from .study import StudyStopped
 from .system import ConfigurationError
 
 RESULTS = Path.cwd() / "results"
@@ -259,6 +260,9 @@ def main(argv=None):
         return 2
     except runner.RunFailed as failure:
         print(f"crane-cosim: {failure}", file=sys.stderr)
+        return 1
+    except StudyStopped as stopped:
+        print(f"crane-cosim: the study stopped: {stopped}", file=sys.stderr)
         return 1
 
 

@@ -20,6 +20,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,6 +101,10 @@ def evaluate(run, trajectory=False):
     except Exception as error:  # a run's failure is data of the study, whatever it is
         record["error"] = f"{type(error).__name__}: {' '.join(str(error).split())}"
     return record
+
+
+class StudyStopped(RuntimeError):
+    """A study stopped before its end; the message says why and how to resume."""
 
 
 class Pool:
@@ -237,8 +242,17 @@ class Study:
         overrides, so a resumed study finds its finished runs whatever their order.
         """
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        new_file = not self.journal.exists()
         pending = [(index, label, run) for index, label, run in runs if self.key(label, run) not in self.done]
+        try:
+            self._append(pending, len(runs), pool, progress)
+        except (KeyboardInterrupt, BrokenProcessPool) as stop:
+            why = "interrupted" if isinstance(stop, KeyboardInterrupt) else f"a worker process died ({stop})"
+            raise StudyStopped(f"{why}; the {len(self.done)} finished runs are in {self.journal}: run the same "
+                               "command again to resume") from None
+        return [self.done[self.key(label, run)] for _, label, run in runs]
+
+    def _append(self, pending, total, pool, progress):
+        new_file = not self.journal.exists() or self.journal.stat().st_size == 0
         started, failed = time.monotonic(), 0
         with open(self.journal, "a", newline="") as file:
             writer = csv.writer(file)
@@ -251,8 +265,7 @@ class Study:
                 self.done[self.key(label, run)] = record
                 failed += record["status"] != "ok"
                 if progress:
-                    progress(count, len(pending), len(runs) - len(pending), failed, time.monotonic() - started)
-        return [self.done[self.key(label, run)] for _, label, run in runs]
+                    progress(count, len(pending), total - len(pending), failed, time.monotonic() - started)
 
 
 def _evaluate_entry(entry):

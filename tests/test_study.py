@@ -102,3 +102,25 @@ def test_a_dask_local_cluster_of_two_workers_computes_what_local_workers_do(pool
 def test_a_bad_dask_address_is_a_clear_error():
     with pytest.raises(ConfigurationError, match="no Dask scheduler answers"):
         Pool(1, dask="tcp://127.0.0.1:9")
+
+
+def test_a_worker_that_dies_stops_the_study_keeping_the_finished_runs(tmp_path):
+    """A hard crash of a worker (as of an FMU's native code) cannot be survived inside it; the
+    study stops with a message that says how to resume, and the finished rows stay."""
+    import os
+    import signal
+    from cosim.study import StudyStopped
+    study = Study(tmp_path, "test", {"case": 8}, ["controller.k_p"], [SCENARIO])
+    with Pool(1) as workers:
+        def kill_after_the_first(count, total, skipped, failed, seconds):
+            if count == 1:
+                for process in list(workers._pool._processes.values()):
+                    os.kill(process.pid, signal.SIGKILL)
+        with pytest.raises(StudyStopped, match="a worker process died.*run the same command again to resume"):
+            study.execute(_runs([1.0, 2.0, 3.0, 4.0]), workers, kill_after_the_first)
+    rows = _rows(tmp_path / "runs.csv")
+    assert len(rows) >= 1 and all(row["status"] == "ok" for row in rows)
+    resumed = Study(tmp_path, "test", {"case": 8}, ["controller.k_p"], [SCENARIO])
+    with Pool(1) as workers:
+        records = resumed.execute(_runs([1.0, 2.0, 3.0, 4.0]), workers)
+    assert [record["status"] for record in records] == ["ok"] * 4
