@@ -189,7 +189,7 @@ class Study:
     design: dict
     parameters: list
     scenarios: list = field(default_factory=list)
-    done: dict = field(default_factory=dict)  # Run.key() -> record
+    done: dict = field(default_factory=dict)  # key() -> record
 
     def __post_init__(self):
         self.out_dir = Path(self.out_dir)
