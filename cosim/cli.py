@@ -6,7 +6,7 @@ from pathlib import Path
 
 from . import project_fmus, runner, scenario, scratch
 from .master import ALGORITHMS
-from .study import StudyStopped
+from .study import Pool, StudyStopped
 from .system import ConfigurationError
 
 RESULTS = Path.cwd() / "results"
@@ -107,9 +107,7 @@ def command_report(args):
 
 
 def _pool(args):
-    from .study import Pool
-    pool = Pool(args.workers, args.dask)
-    return pool
+    return Pool(args.workers, args.dask)
 
 
 def _metric_line(record):

@@ -17,11 +17,13 @@ class RunFailed(RuntimeError):
     """The run stopped; the message says where, and results.csv holds every row before it."""
 
 
-def _sha256(path):
+def sha256(path):
+    """The hex SHA-256 of a file: which FMU a result was made with."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _versions():
+def versions():
+    """Python's and the packages' versions, for the provenance of results."""
     found = {"python": platform.python_version()}
     for package in ("gantry-crane-fmus", "fmpy", "numpy", "pythonfmu"):
         try:
@@ -66,10 +68,10 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
         "real_time": real_time,
         "step": system.step,
         "stop_time": system.stop_time,
-        "components": {name: {"fmu": c.source, "sha256": _sha256(c.source), "parameters": c.parameters}
+        "components": {name: {"fmu": c.source, "sha256": sha256(c.source), "parameters": c.parameters}
                        for name, c in system.components.items()},
         "signals": {s.name: {"kind": s.kind, **s.spec, "targets": s.targets} for s in system.signals},
-        "versions": _versions(),
+        "versions": versions(),
         "command": command or sys.argv,
     }
     (out_dir / "metrics.json").write_text(json.dumps({**(summary or {}), "settings": settings}, indent=2) + "\n")

@@ -29,7 +29,7 @@ from fmpy import read_model_description
 
 from . import metrics, project_fmus, scenario
 from .master import Master, StepFailure
-from .runner import _sha256, _versions
+from .runner import sha256, versions
 from .system import ConfigurationError
 
 #: the metrics every run records (metrics.table_1), in the journal's column order
@@ -121,7 +121,7 @@ class Pool:
     """
 
     def __init__(self, workers=None, dask=None):
-        self.workers = workers or os.cpu_count() or 1
+        self.workers = (os.cpu_count() or 1) if workers is None else workers
         if self.workers < 1:
             raise ConfigurationError([f"--workers {workers}: expected at least 1"])
         self.dask = dask
@@ -199,7 +199,7 @@ class Study:
         self.fmus = {}
         for name in self.scenarios:
             for component in scenario.load(name, project_fmus.resolve).components.values():
-                self.fmus[component.source] = _sha256(component.source)
+                self.fmus[component.source] = sha256(component.source)
         if self.meta.exists():
             stored = json.loads(self.meta.read_text())
             if stored.get("kind") != self.kind or stored.get("design") != self.design:
@@ -232,7 +232,7 @@ class Study:
     def write_provenance(self, seed=None):
         self.out_dir.mkdir(parents=True, exist_ok=True)
         provenance = {"kind": self.kind, "design": self.design, "seed": seed, "command": sys.argv,
-                      "versions": _versions(), "fmus": self.fmus}
+                      "versions": versions(), "fmus": self.fmus}
         self.meta.write_text(json.dumps(provenance, indent=2) + "\n")
 
     def execute(self, runs, pool, progress=None):

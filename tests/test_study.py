@@ -124,3 +124,9 @@ def test_a_worker_that_dies_stops_the_study_keeping_the_finished_runs(tmp_path):
     with Pool(1) as workers:
         records = resumed.execute(_runs([1.0, 2.0, 3.0, 4.0]), workers)
     assert [record["status"] for record in records] == ["ok"] * 4
+
+
+@pytest.mark.parametrize("workers", [0, -2])
+def test_a_worker_count_below_one_is_refused(workers):
+    with pytest.raises(ConfigurationError, match=f"--workers {workers}: expected at least 1"):
+        Pool(workers)
