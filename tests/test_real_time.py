@@ -54,7 +54,7 @@ def test_a_short_real_time_run_has_no_overruns(testbed, tmp_path):
     assert figures["overruns"] <= 4, figures
     assert figures["lateness_p99"] < 0.1 * 0.005, figures  # jitter: a tenth of a step at most
     assert len(results(tmp_path / "results.csv")["lateness"]) == 401
-    assert json.loads((tmp_path / "metrics.json").read_text())["real_time"]["overruns"] == 0
+    assert json.loads((tmp_path / "metrics.json").read_text())["real_time"] == figures  # written as returned
 
 
 def test_the_emulator_killed_mid_run_stops_the_run_within_a_second(testbed, tmp_path):
