@@ -58,6 +58,8 @@ def _apply_overrides(system, args, base_dir="."):
         system.stop_time = args.stop_time
     if args.step is not None:
         system.step = args.step
+    if args.output_interval is not None:
+        system.output_interval = args.output_interval
 
 
 def _progress(fraction):
@@ -208,6 +210,8 @@ def main(argv=None):
                      help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
     run.add_argument("--stop-time", type=float, metavar="T", help="stop time [s]")
     run.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
+    run.add_argument("--output-interval", type=float, metavar="DT",
+                     help="time between recorded rows [s], a multiple of the step (default: every step)")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--real-time", action="store_true", help="pace every step to the wall clock (hardware in the loop)")
     run.add_argument("--on-overrun", choices=("warn", "abort"), default="warn",
@@ -223,6 +227,7 @@ def main(argv=None):
                      help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
     export.add_argument("--stop-time", type=float, metavar="T")
     export.add_argument("--step", type=float, metavar="H")
+    export.add_argument("--output-interval", type=float, metavar="DT")
     export.set_defaults(handler=command_export_ssp)
     report = commands.add_parser("report", help="run every scenario and write a Markdown report with figures")
     report.add_argument("--out", type=Path, help="output folder (default: results/report)")

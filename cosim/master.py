@@ -149,6 +149,19 @@ def _load(component):
     return unit
 
 
+def _output_every(interval, step):
+    """How many communication steps lie between recorded rows, for an output interval [s]."""
+    if interval is None:
+        return 1
+    if isinstance(interval, bool) or not isinstance(interval, (int, float)) or not math.isfinite(interval) or interval <= 0:
+        raise ConfigurationError([f"the output interval must be a finite number > 0 s, got {interval!r}"])
+    every = round(interval / step)
+    if every < 1 or abs(every * step - interval) > 1e-9 * interval:
+        raise ConfigurationError([f"the output interval {interval!r} s is not a whole multiple of the "
+                                  f"communication step {step!r} s; use for example {max(every, 1) * step:g} s"])
+    return every
+
+
 def _unit_of(variable):
     declared = getattr(variable, "declaredType", None)
     return variable.unit or (declared.unit if declared is not None else None)
@@ -229,6 +242,11 @@ class Master:
             problems.append(f"the communication step must be a finite number > 0 s, got {system.step!r}")
         if not (isinstance(system.stop_time, (int, float)) and math.isfinite(system.stop_time) and system.stop_time > 0):
             problems.append(f"the stop time must be a finite number > 0 s, got {system.stop_time!r}")
+        if not problems:
+            try:
+                self.output_every = _output_every(system.output_interval, system.step)
+            except ConfigurationError as error:
+                problems.extend(error.problems)
         if problems:
             raise ConfigurationError(problems)
         for name, component in system.components.items():
@@ -412,7 +430,8 @@ class Master:
                        [port.to_fmu(value) if variable.type == "Real" else value])
 
     def run(self, recorder=None, stop_time=None, progress=None):
-        """Run the system; ``recorder(time, values)`` receives every row as it is computed.
+        """Run the system; ``recorder(time, values)`` receives each row as it is computed: every
+        communication point, or one per ``system.output_interval`` and the last point.
 
         ``progress(fraction)`` is called now and then. Raises StepFailure when an FMU fails; the
         rows before it have been recorded.
@@ -457,7 +476,7 @@ class Master:
                 for unit in self.units.values():
                     if not (gauss_seidel and unit.feedthrough):
                         self._write(unit, values, k, t)
-                if recorder is not None:
+                if recorder is not None and (k % self.output_every == 0 or k == steps):
                     recorder(t, [values[c] for c in columns])
                 if k == steps:
                     break

@@ -58,7 +58,8 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
             raise RunFailed(f"{system.name}: interrupted; the {recorder.rows} rows before it are in {results_path}") from None
     results = np.genfromtxt(results_path, delimiter=",", names=True, deletechars="", dtype=float)
     roles = system.annotations.get("metrics")
-    summary = metrics.from_results(results, roles, system.step) if roles else None
+    # with a coarser output the metrics are those of the recorded rows (F_a held over each interval)
+    summary = metrics.from_results(results, roles, system.step * master.output_every) if roles else None
     if real_time:
         summary = {**(summary or {}), "real_time": master.overruns()}
     settings = {
@@ -67,6 +68,7 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
         "algorithm": algorithm,
         "real_time": real_time,
         "step": system.step,
+        "output_interval": system.step * master.output_every,
         "stop_time": system.stop_time,
         "components": {name: {"fmu": c.source, "sha256": sha256(c.source), "parameters": c.parameters}
                        for name, c in system.components.items()},

@@ -12,7 +12,7 @@ from pathlib import Path
 from .system import Component, ConfigurationError, Connection, Signal, System, read_document
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
-_SYSTEM_KEYS = {"extends", "description", "stop_time", "step", "components", "connections", "signals"}
+_SYSTEM_KEYS = {"extends", "description", "stop_time", "step", "output_interval", "components", "connections", "signals"}
 
 
 def names():
@@ -84,4 +84,4 @@ def from_data(name, data, resolve_fmu, base_dir):
         raise ConfigurationError(problems)
     annotations = {k: v for k, v in data.items() if k not in _SYSTEM_KEYS}
     return System(name, components, connections, signals, data.get("stop_time", 20.0), data.get("step", 0.005),
-                  data.get("description", ""), annotations)
+                  data.get("description", ""), annotations, data.get("output_interval"))

@@ -103,7 +103,7 @@ def write(master, path):
     def their_name(target):
         component, _, variable = target.partition(".")
         return f"{component}.{master.units[component].ports[variable].variable.name}"
-    extra = {"step": system.step,
+    extra = {"step": system.step, "output_interval": system.output_interval,
              "signals": {s.name: {"kind": s.kind, **s.spec, "targets": [their_name(t) for t in s.targets]}
                          for s in system.signals},
              **system.annotations}
@@ -244,7 +244,8 @@ def read(path):
     if problems:
         raise ConfigurationError(problems)
     step = extra.pop("step", 0.005)
+    output_interval = extra.pop("output_interval", None)
     if extra.get("metrics") is None:
         extra.pop("metrics", None)
     return System(root.get("name") or path.stem, components, connections, signals, stop_time, step,
-                  root.get("description", ""), extra)
+                  root.get("description", ""), extra, output_interval)

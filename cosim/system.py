@@ -70,6 +70,7 @@ class System:
     step: float = 0.005
     description: str = ""
     annotations: dict = field(default_factory=dict)
+    output_interval: float = None  # [s] between recorded rows, a multiple of step; None: every step
 
     def set(self, assignment):
         """Apply a "component.variable=value" override (value parsed as a number or a bool)."""

@@ -114,6 +114,16 @@ def test_a_non_positive_step(tmp_path, step):
     _refused(tmp_path, "run", "e1-proposed", "--step", step, expect=["the communication step must be a finite number > 0 s"])
 
 
+@pytest.mark.parametrize("interval, expect", [
+    ("0", "the output interval must be a finite number > 0 s, got 0.0"),
+    ("nan", "the output interval must be a finite number > 0 s, got nan"),
+    ("0.0123", "the output interval 0.0123 s is not a whole multiple of the communication step 0.005 s; "
+               "use for example 0.01 s"),
+])
+def test_an_output_interval_that_is_not_a_multiple_of_the_step(tmp_path, interval, expect):
+    _refused(tmp_path, "run", "e1-proposed", "--output-interval", interval, expect=[expect])
+
+
 def test_an_fmu_failing_mid_run_stops_with_its_message_and_keeps_the_rows(fmus, tmp_path):
     """A target series with a gap (NaN) at t = 1 s: the controller refuses it with fmi2Error."""
     series = tmp_path / "target.csv"
