@@ -3,11 +3,12 @@
 A model subclass declares ``VARIABLES`` (see ``variables.Variable``) and implements
 ``compute_outputs`` and, if it has dynamics, ``start`` and ``step``. This class does the FMI
 side once for all models: it registers the variables with pythonfmu, checks each value the
-importer sets (type, causality, the mode of the call sequence, finiteness, the declared range)
-and refuses a bad one with a log line at status error, which the native status layer turns
-into fmi2Error. A step that cannot be computed is answered with fmi2Discard.
+importer sets (type, causality, variability in the current mode, finiteness, the declared
+range) and refuses a bad one with a log line at status error, which the native status layer
+turns into fmi2Error. A step that cannot be computed is answered with fmi2Discard. The order of
+the calls themselves is checked by the status layer (native/status_layer.c) before they get
+here.
 """
-import math
 
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
@@ -86,8 +87,9 @@ class Model(Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             self.start()
-        except Refused as refusal:
+        except Refused as refusal:  # the instance stays in initialization mode, as the status layer does
             self.refuse(str(refusal))
+            return
         self.mode = "step"
         self._stale = True
 
@@ -95,14 +97,8 @@ class Model(Fmi2Slave):
         self.mode = "terminated"
 
     def do_step(self, current_time, step_size):
-        if self.mode != "step":
-            self.refuse(f"fmi2DoStep called in {self.mode} mode; it is allowed only after "
-                        "fmi2ExitInitializationMode and before fmi2Terminate")
-            return True
-        if not (math.isfinite(step_size) and step_size > 0.0 and math.isfinite(current_time)):
-            self.refuse(f"fmi2DoStep at t = {current_time!r} s with step {step_size!r} s refused: "
-                        "the step must be a finite number > 0 s")
-            return True
+        # the status layer forwards a step only in step mode, starting where the last one ended,
+        # with a finite step size > 0
         try:
             self.step(current_time, step_size)
         except StepFailed as failure:

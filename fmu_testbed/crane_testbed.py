@@ -43,6 +43,8 @@ class CraneTestbed(model.Model):
             self.peer = (socket.gethostbyname(self.host), self.port)
         except OSError as error:
             raise model.Refused(f"testbed host {self.host!r} cannot be resolved: {error}") from None
+        if self.link is not None:  # a retried initialization (the testbed did not answer the first)
+            self.link.close()
         self.link = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.link.bind(("127.0.0.1" if self.peer[0].startswith("127.") else "0.0.0.0", 0))
         self.sequence = 0

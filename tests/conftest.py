@@ -30,6 +30,15 @@ def start_emulator():
         thread.join(2.0)
 
 
+@pytest.fixture
+def plant(fmus):
+    """An instance of the CranePlant FMU (fmi_instance.Instance), freed after the test."""
+    from fmi_instance import Instance
+    instance = Instance(fmus["CranePlant"])
+    yield instance
+    instance.slave.freeInstance()
+
+
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     """{model identifier: path} of freshly built FMUs."""

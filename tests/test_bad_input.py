@@ -8,13 +8,6 @@ from fmi_instance import DISCARD, ERROR, OK, Instance
 
 
 @pytest.fixture
-def plant(fmus):
-    instance = Instance(fmus["CranePlant"])
-    yield instance
-    instance.slave.freeInstance()
-
-
-@pytest.fixture
 def controller(fmus):
     instance = Instance(fmus["CraneController"])
     yield instance
@@ -39,13 +32,12 @@ def _refusal(instance):
     ("theta0", 4.0, "[-3.14159, 3.14159] rad"),
 ])
 def test_plant_refuses_a_bad_parameter(plant, name, value, allowed):
-    before = plant.get(name)
     assert plant.set(**{name: value}) == ERROR
     message = _refusal(plant)
     assert f"{name} = {value!r} refused" in message and allowed in message
     assert "CranePlant 'instance'" in message
-    assert plant.get(name) == before  # the bad value was not taken
-    plant.initialize()  # and the instance still works
+    plant.initialize()  # the instance still works
+    assert plant.get(name) == float(plant.variables[name].start)  # and the bad value was not taken
     assert plant.call("doStep", 0.0, 0.005)[0] == OK
 
 
@@ -105,15 +97,6 @@ def test_unknown_value_reference_and_wrong_type(plant):
     assert "M (value reference" in _refusal(plant) and "is of type Real, not Boolean" in _refusal(plant)
 
 
-def test_do_step_before_initialization_and_a_bad_step(plant):
-    assert plant.call("doStep", 0.0, 0.005)[0] == ERROR
-    assert "fmi2DoStep called in instantiated mode" in _refusal(plant)
-    plant.initialize()
-    assert plant.call("doStep", 0.0, -0.005)[0] == ERROR
-    assert "the step must be a finite number > 0 s" in _refusal(plant)
-    assert plant.call("doStep", 0.0, 0.005)[0] == OK
-
-
 def test_a_step_that_cannot_be_computed_is_discarded(plant):
     plant.initialize()
     assert plant.set(F_a=1e306) == OK
@@ -121,9 +104,7 @@ def test_a_step_that_cannot_be_computed_is_discarded(plant):
     assert status == DISCARD
     message = [m for s, _, m in plant.log if s == DISCARD][-1]
     assert "step from t = 0 s over 0.005 s cannot be computed" in message
-    assert plant.get("x") == 0.0  # the state before the step is kept
-    assert plant.set(F_a=1.0) == OK
-    assert plant.call("doStep", 0.0, 0.005)[0] == OK
+    assert plant.get("x") == 0.0  # the state before the step is kept (what may follow: test_call_sequence.py)
 
 
 def test_a_bad_cross_parameter_combination_in_the_energy_controller(fmus):

@@ -23,15 +23,15 @@ def test_c_host_closes_the_e1_loop_like_the_master(fmus, tmp_path):
     subprocess.run([compiler, "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", host,
                     HERE / "host.c", "-ldl"], check=True)
     plant_dir, controller_dir = extract(fmus["CranePlant"]), extract(fmus["CraneController"])
-    plant = {v.name: v.valueReference for v in read_model_description(fmus["CranePlant"]).modelVariables}
-    controller = {v.name: v.valueReference for v in read_model_description(fmus["CraneController"]).modelVariables}
+    descriptions = [read_model_description(fmus[model]) for model in ("CranePlant", "CraneController")]
+    plant, controller = ({v.name: v.valueReference for v in d.modelVariables} for d in descriptions)
     names = ("x", "x_dot", "theta", "theta_dot")
     libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
     assert libpython.is_file(), f"this Python has no shared libpython ({libpython}) to preload"
     environment = dict(os.environ, LD_PRELOAD=str(libpython))
     arguments = [host, plant_dir, "CranePlant", controller_dir, "CraneController", "4000", "0.005",
                  *(str(plant[n]) for n in names), *(str(controller[n]) for n in names),
-                 str(controller["F_a"]), str(plant["F_a"])]
+                 str(controller["F_a"]), str(plant["F_a"]), *(d.guid for d in descriptions)]
     alone = subprocess.run(arguments, capture_output=True, text=True, cwd=tmp_path,
                            env={k: v for k, v in os.environ.items() if k != "LD_PRELOAD"})
     assert alone.returncode != 0  # without libpython the FMU says why

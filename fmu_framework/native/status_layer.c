@@ -1,25 +1,34 @@
 /*
  * The status layer: a thin native FMI 2.0 co-simulation library that sits between the importer
- * and pythonfmu's export library, forwarding every call.
+ * and pythonfmu's export library. It keeps the FMI state machine of its instance and forwards
+ * the calls that are legal in it.
  *
- * Why: stock pythonfmu 0.7 has no way to answer fmi2Error. A Python exception becomes fmi2Fatal
- * (and releases the Python object), a do_step returning False becomes fmi2Discard. A user's
- * mistake (a negative mass, a NaN input) must be answered with fmi2Error and a log line, and the
- * instance must stay alive so that it can be freed or reset.
+ * Why: stock pythonfmu 0.7 checks no call sequence and has no way to answer fmi2Error. A Python
+ * exception becomes fmi2Fatal and releases the Python object, after which a further call
+ * crashes the host; a do_step returning False becomes fmi2Discard. A user's mistake (a negative
+ * mass, a NaN input, fmi2DoStep before initialization) must be answered with fmi2Error and a log
+ * line, and the instance must stay alive so that it can be freed or reset.
  *
- * How: the Python side refuses a value by logging a message with status fmi2Error and returning
- * normally. This layer instantiates pythonfmu with its own logger callback, so it sees every
- * message of its instance during the call; a call during which an error was logged returns
- * fmi2Error (or the inner status, if that is worse). The inner instance always logs (loggingOn),
- * and this layer filters what reaches the importer: warnings, discards, errors and fatals always
- * (as the Reference FMUs do), other messages only when the importer enabled logging for their
- * category.
+ * Call sequences: each function has the mask of the states (FMI 2.0.4, section 4.2.4) in which
+ * it may be called, as the Reference FMUs check them. A call outside its mask, a NULL array, a
+ * step that does not start where the last one ended, a GUID of another build, or a function this
+ * FMU declares it lacks (FMU state, derivatives, asynchronous steps) is answered with fmi2Error
+ * and a log line, and changes nothing. After fmi2Fatal only fmi2FreeInstance is forwarded.
+ *
+ * Values: the Python side refuses a value by logging a message with status fmi2Error and
+ * returning normally. This layer instantiates pythonfmu with its own logger callback, so it sees
+ * every message of its instance during the call; a call during which an error was logged
+ * returns fmi2Error (or the inner status, if that is worse). The inner instance always logs
+ * (loggingOn), and this layer filters what reaches the importer: warnings, discards, errors and
+ * fatals always (as the Reference FMUs do), other messages only when the importer enabled
+ * logging for their category.
  *
  * The inner library is binaries/<platform>/pythonfmu-export.<ext> beside this one.
  */
 #ifndef _WIN32
 #define _GNU_SOURCE /* dladdr */
 #endif
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -39,10 +48,10 @@ typedef void *LibHandle;
 
 #define MAX_CATEGORIES 16
 #define MAX_MESSAGE 4096
+#define MAX_PATH_BYTES 4096
 
+/* The functions of pythonfmu's library that are forwarded to. */
 typedef struct {
-    fmi2GetTypesPlatformTYPE *GetTypesPlatform;
-    fmi2GetVersionTYPE *GetVersion;
     fmi2SetDebugLoggingTYPE *SetDebugLogging;
     fmi2InstantiateTYPE *Instantiate;
     fmi2FreeInstanceTYPE *FreeInstance;
@@ -59,23 +68,24 @@ typedef struct {
     fmi2SetIntegerTYPE *SetInteger;
     fmi2SetBooleanTYPE *SetBoolean;
     fmi2SetStringTYPE *SetString;
-    fmi2GetFMUstateTYPE *GetFMUstate;
-    fmi2SetFMUstateTYPE *SetFMUstate;
-    fmi2FreeFMUstateTYPE *FreeFMUstate;
-    fmi2SerializedFMUstateSizeTYPE *SerializedFMUstateSize;
-    fmi2SerializeFMUstateTYPE *SerializeFMUstate;
-    fmi2DeSerializeFMUstateTYPE *DeSerializeFMUstate;
-    fmi2GetDirectionalDerivativeTYPE *GetDirectionalDerivative;
-    fmi2SetRealInputDerivativesTYPE *SetRealInputDerivatives;
-    fmi2GetRealOutputDerivativesTYPE *GetRealOutputDerivatives;
     fmi2DoStepTYPE *DoStep;
-    fmi2CancelStepTYPE *CancelStep;
-    fmi2GetStatusTYPE *GetStatus;
-    fmi2GetRealStatusTYPE *GetRealStatus;
-    fmi2GetIntegerStatusTYPE *GetIntegerStatus;
-    fmi2GetBooleanStatusTYPE *GetBooleanStatus;
-    fmi2GetStringStatusTYPE *GetStringStatus;
 } InnerApi;
+
+/* The states of an FMI 2.0 co-simulation instance, one bit each so that a mask lists states. */
+enum {
+    INSTANTIATED = 1 << 0,
+    INITIALIZATION = 1 << 1,
+    STEP_COMPLETE = 1 << 2,
+    STEP_FAILED = 1 << 3,   /* the last fmi2DoStep returned fmi2Discard */
+    TERMINATED = 1 << 4,
+    FATAL = 1 << 5,         /* pythonfmu released the Python instance: only fmi2FreeInstance is safe */
+};
+/* their names in the standard's state machine */
+static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", "stepComplete", "stepFailed",
+                                          "terminated", "fatal"};
+#define LIVE (INSTANTIATED | INITIALIZATION | STEP_COMPLETE | STEP_FAILED | TERMINATED)
+#define GETTABLE (INITIALIZATION | STEP_COMPLETE | STEP_FAILED | TERMINATED)
+#define SETTABLE (INSTANTIATED | INITIALIZATION | STEP_COMPLETE)
 
 typedef struct {
     fmi2Component inner;
@@ -86,10 +96,15 @@ typedef struct {
     size_t nCategories;              /* 0: every category */
     char *categories[MAX_CATEGORIES];
     int errorLogged;                 /* an fmi2Error was logged during the current call */
+    int state;
+    fmi2Real startTime;              /* [s] from fmi2SetupExperiment */
+    fmi2Real time;                   /* [s] where the next step must start: the end of the last one */
 } Layer;
 
 static LibHandle innerLib = NULL;
 static InnerApi api;
+static char modelIdentifier[256] = "FMU";  /* this library's file name without its extension */
+static char guid[128] = "";                 /* from the modelDescription.xml two folders up; "" if unread */
 
 static void *lookup(const char *name) {
 #ifdef _WIN32
@@ -97,6 +112,25 @@ static void *lookup(const char *name) {
 #else
     return dlsym(innerLib, name);
 #endif
+}
+
+/* Reads this FMU's GUID from the modelDescription.xml of the extracted FMU (two folders above
+   the binary). An importer that did not extract it there gets no GUID check. */
+static void readGuid(FILE *file) {
+    static char head[8192];
+    if (!file) return;
+    size_t n = fread(head, 1, sizeof(head) - 1, file);
+    fclose(file);
+    head[n] = '\0';
+    const char *root = strstr(head, "<fmiModelDescription");
+    const char *at = root ? strstr(root, " guid=\"") : NULL;
+    if (!at) return;
+    at += strlen(" guid=\"");
+    const char *end = strchr(at, '"');
+    if (end && (size_t)(end - at) < sizeof(guid)) {
+        memcpy(guid, at, (size_t)(end - at));
+        guid[end - at] = '\0';
+    }
 }
 
 /* Loads the inner library from the folder of this one; returns an error text or NULL. */
@@ -111,19 +145,29 @@ static const char *loadInner(void) {
     DWORD n = GetModuleFileNameW(self, path, MAX_PATH);
     if (n == 0 || n >= MAX_PATH) return "the path of the FMU's binary is too long";
     wchar_t *slash = wcsrchr(path, L'\\');
-    if (!slash || (size_t)(slash - path) + 1 + wcslen(INNER_NAME) >= MAX_PATH)
+    if (!slash || (size_t)(slash - path) + 1 + wcslen(L"..\\..\\modelDescription.xml") >= MAX_PATH)
         return "the path of the FMU's binary is too long";
+    wchar_t *dot = wcsrchr(slash, L'.');
+    if (dot) *dot = L'\0';
+    WideCharToMultiByte(CP_UTF8, 0, slash + 1, -1, modelIdentifier, sizeof(modelIdentifier), NULL, NULL);
+    wcscpy(slash + 1, L"..\\..\\modelDescription.xml");
+    readGuid(_wfopen(path, L"rb"));
     wcscpy(slash + 1, INNER_NAME);
     innerLib = LoadLibraryExW(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
     if (!innerLib) return "cannot load binaries/win64/pythonfmu-export.dll (is a 64-bit Python on the PATH?)";
 #else
-    static char path[4096];
+    static char path[MAX_PATH_BYTES];
     Dl_info info;
     if (!dladdr((void *)&loadInner, &info) || !info.dli_fname) return "cannot find the folder of the FMU's binary";
     const char *slash = strrchr(info.dli_fname, '/');
     size_t dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
-    if (dir + strlen(INNER_NAME) + 1 > sizeof(path)) return "the path of the FMU's binary is too long";
+    if (dir + strlen("../../modelDescription.xml") + 1 > sizeof(path)) return "the path of the FMU's binary is too long";
+    snprintf(modelIdentifier, sizeof(modelIdentifier), "%s", info.dli_fname + dir);
+    char *dot = strrchr(modelIdentifier, '.');
+    if (dot) *dot = '\0';
     memcpy(path, info.dli_fname, dir);
+    strcpy(path + dir, "../../modelDescription.xml");
+    readGuid(fopen(path, "rb"));
     strcpy(path + dir, INNER_NAME);
     /* RTLD_LOCAL keeps the inner library's fmi2 names out of the global scope. (RTLD_DEEPBIND
        would also bind its own calls to itself, but it gives it a lookup order of its own for
@@ -131,22 +175,18 @@ static const char *loadInner(void) {
     innerLib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!innerLib) {
         /* the usual cause in a non-Python host: no libpython in the process */
-        static char reason[4096 + 256];
+        static char reason[MAX_PATH_BYTES + 256];
         snprintf(reason, sizeof(reason), "%s (a host that is not Python must have libpython loaded "
                  "first, e.g. LD_PRELOAD=libpython3.11.so.1.0)", dlerror());
         return reason;
     }
 #endif
 #define LOOKUP(name) if (!(api.name = (fmi2##name##TYPE *)lookup("fmi2" #name))) return "pythonfmu-export lacks fmi2" #name;
-    LOOKUP(GetTypesPlatform) LOOKUP(GetVersion) LOOKUP(SetDebugLogging) LOOKUP(Instantiate)
+    LOOKUP(SetDebugLogging) LOOKUP(Instantiate)
     LOOKUP(FreeInstance) LOOKUP(SetupExperiment) LOOKUP(EnterInitializationMode)
     LOOKUP(ExitInitializationMode) LOOKUP(Terminate) LOOKUP(Reset) LOOKUP(GetReal)
     LOOKUP(GetInteger) LOOKUP(GetBoolean) LOOKUP(GetString) LOOKUP(SetReal) LOOKUP(SetInteger)
-    LOOKUP(SetBoolean) LOOKUP(SetString) LOOKUP(GetFMUstate) LOOKUP(SetFMUstate)
-    LOOKUP(FreeFMUstate) LOOKUP(SerializedFMUstateSize) LOOKUP(SerializeFMUstate)
-    LOOKUP(DeSerializeFMUstate) LOOKUP(GetDirectionalDerivative) LOOKUP(SetRealInputDerivatives)
-    LOOKUP(GetRealOutputDerivatives) LOOKUP(DoStep) LOOKUP(CancelStep) LOOKUP(GetStatus)
-    LOOKUP(GetRealStatus) LOOKUP(GetIntegerStatus) LOOKUP(GetBooleanStatus) LOOKUP(GetStringStatus)
+    LOOKUP(SetBoolean) LOOKUP(SetString) LOOKUP(DoStep)
 #undef LOOKUP
     return NULL;
 }
@@ -159,9 +199,10 @@ static int categoryEnabled(const Layer *l, fmi2String category) {
     return 0;
 }
 
-/* Hands a finished text to the importer's logger, which takes a printf format: '%' is doubled. */
-static void forward(const Layer *l, fmi2Status status, fmi2String category, const char *text) {
-    if (!l->importer.logger) return;
+/* Hands a finished text to an importer's logger, which takes a printf format: '%' is doubled. */
+static void emit(const fmi2CallbackFunctions *functions, fmi2String instanceName, fmi2Status status,
+                 fmi2String category, const char *text) {
+    if (!functions->logger) return;
     char escaped[2 * MAX_MESSAGE];
     size_t j = 0;
     for (size_t i = 0; text[i] && j + 2 < sizeof(escaped); i++) {
@@ -169,8 +210,23 @@ static void forward(const Layer *l, fmi2Status status, fmi2String category, cons
         escaped[j++] = text[i];
     }
     escaped[j] = '\0';
-    l->importer.logger(l->importer.componentEnvironment, l->instanceName, status,
-                       category ? category : "", escaped);
+    functions->logger(functions->componentEnvironment, instanceName, status, category ? category : "", escaped);
+}
+
+static void forward(const Layer *l, fmi2Status status, fmi2String category, const char *text) {
+    emit(&l->importer, l->instanceName, status, category, text);
+}
+
+/* Logs "<model> '<instance>': <function>: <reason>" at fmi2Error and returns fmi2Error. */
+static fmi2Status refuse(const Layer *l, const char *function, const char *format, ...) {
+    char reason[MAX_MESSAGE], text[MAX_MESSAGE];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(reason, sizeof(reason), format, args);
+    va_end(args);
+    snprintf(text, sizeof(text), "%s '%s': %s: %s", modelIdentifier, l->instanceName, function, reason);
+    forward(l, fmi2Error, "logStatusError", text);
+    return fmi2Error;
 }
 
 static void innerLogger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
@@ -186,9 +242,49 @@ static void innerLogger(fmi2ComponentEnvironment env, fmi2String instanceName, f
     if (status >= fmi2Warning || categoryEnabled(l, category)) forward(l, status, category, text);
 }
 
-static fmi2Status settle(Layer *l, fmi2Status status) {
+/* The states of a mask in words: "state a", "states a, b or c". */
+static void describe(int mask, char *out, size_t size) {
+    size_t count = 0, total = 0, used;
+    for (int bit = 0; bit < 6; bit++) total += (mask >> bit) & 1;
+    used = (size_t)snprintf(out, size, total == 1 ? "state " : "states ");
+    for (int bit = 0; bit < 6 && used < size; bit++) {
+        if (!((mask >> bit) & 1)) continue;
+        const char *joint = count == 0 ? "" : (count + 1 == total ? " or " : ", ");
+        used += (size_t)snprintf(out + used, size - used, "%s%s", joint, STATE_NAMES[bit]);
+        count++;
+    }
+}
+
+/* fmi2OK if the instance may take ``function`` in its state, else the refusal (fmi2Error). */
+static fmi2Status allowed(Layer *l, const char *function, int mask) {
+    l->errorLogged = 0;
+    if (l->state & mask) return fmi2OK;
+    if (l->state == FATAL)
+        return refuse(l, function, "refused: an earlier call ended with fmi2Fatal (see the log); only "
+                      "fmi2FreeInstance can be called now, then instantiate the FMU anew");
+    char states[512];
+    describe(mask, states, sizeof(states));
+    const char *current = STATE_NAMES[0];
+    for (int bit = 0; bit < 6; bit++)
+        if (l->state == 1 << bit) current = STATE_NAMES[bit];
+    return refuse(l, function, "illegal call sequence: the instance is in state %s%s; %s is allowed only in %s",
+                  current, l->state == STEP_FAILED ? " (the last fmi2DoStep returned fmi2Discard)" : "", function,
+                  states);
+}
+
+/* The status of a forwarded call: the inner one, fmi2Error if an error was logged meanwhile;
+   fmi2Fatal ends the instance. */
+static fmi2Status settle(Layer *l, const char *function, fmi2Status status) {
     if (l->errorLogged && status < fmi2Error) status = fmi2Error;
     l->errorLogged = 0;
+    if (status == fmi2Fatal && l->state != FATAL) {
+        l->state = FATAL;
+        char text[MAX_MESSAGE];
+        snprintf(text, sizeof(text), "%s '%s': %s ended the instance with fmi2Fatal (the model's exception is "
+                 "above); free it (fmi2FreeInstance) and instantiate the FMU anew", modelIdentifier,
+                 l->instanceName, function);
+        forward(l, fmi2Fatal, "logStatusFatal", text);
+    }
     return status;
 }
 
@@ -200,15 +296,28 @@ static void freeCategories(Layer *l) {
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String resourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    if (!functions || !instanceName) return NULL;
+    if (!functions) return NULL;
+    const char *name = instanceName ? instanceName : "";
     const char *problem = loadInner();
+    char loading[MAX_MESSAGE];
     if (problem) {
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal",
-                              "cannot load the Python FMU library: %s", problem);
+        snprintf(loading, sizeof(loading), "cannot load the Python FMU library: %s", problem);
+        problem = loading;
+    }
+    if (!problem && !instanceName) problem = "instanceName is NULL; it must be a string";
+    if (!problem && fmuType != fmi2CoSimulation)
+        problem = "this FMU supports co-simulation only; fmuType must be fmi2CoSimulation (1)";
+    if (!problem && guid[0] && (!fmuGUID || strcmp(fmuGUID, guid) != 0))
+        problem = "the GUID is not this FMU's: the importer read the modelDescription.xml of another build "
+                  "of the FMU; import the FMU again";
+    if (problem) {
+        char text[MAX_MESSAGE];
+        snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: %s (GUID given: %s, this FMU's: %s)", modelIdentifier,
+                 name, problem, fmuGUID ? fmuGUID : "NULL", guid[0] ? guid : "unknown");
+        emit(functions, name, fmi2Error, "logStatusError", text);
         return NULL;
     }
     Layer *l = (Layer *)calloc(1, sizeof(Layer));
@@ -221,20 +330,24 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!l->instanceName) { free(l); return NULL; }
     strcpy(l->instanceName, instanceName);
     l->loggingOn = loggingOn ? 1 : 0;
-    l->inner = api.Instantiate(instanceName, fmuType, guid, resourceLocation, &l->own, visible, fmi2True);
+    l->inner = api.Instantiate(instanceName, fmuType, fmuGUID, resourceLocation, &l->own, visible, fmi2True);
     if (!l->inner) {
         free(l->instanceName);
         free(l);
         return NULL;
     }
     l->errorLogged = 0;
+    l->state = INSTANTIATED;
     return l;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     Layer *l = (Layer *)c;
     if (!l) return;
-    api.FreeInstance(l->inner);
+    /* After an exception pythonfmu 0.7 has released its Python objects without forgetting them,
+       and its fmi2FreeInstance would release them again (the heap is corrupted, the host crashes
+       later). Its small C++ instance is left allocated instead. */
+    if (l->state != FATAL) api.FreeInstance(l->inner);
     freeCategories(l);
     free(l->instanceName);
     free(l);
@@ -244,57 +357,157 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[]) {
     Layer *l = (Layer *)c;
     if (!l) return fmi2Error;
-    if (nCategories > MAX_CATEGORIES || (nCategories > 0 && !categories)) {
-        forward(l, fmi2Error, "logStatusError", "fmi2SetDebugLogging: too many categories, or none given");
-        return fmi2Error;
-    }
+    if (allowed(l, "fmi2SetDebugLogging", LIVE) != fmi2OK) return fmi2Error;
+    if (nCategories > MAX_CATEGORIES || (nCategories > 0 && !categories))
+        return refuse(l, "fmi2SetDebugLogging", "%zu categories given%s; at most %d are taken", nCategories,
+                      nCategories > 0 && !categories ? " as NULL" : "", MAX_CATEGORIES);
     freeCategories(l);
     for (size_t i = 0; i < nCategories; i++) {
-        const char *name = categories[i] ? categories[i] : "";
-        l->categories[i] = (char *)malloc(strlen(name) + 1);
+        const char *category = categories[i] ? categories[i] : "";
+        l->categories[i] = (char *)malloc(strlen(category) + 1);
         if (!l->categories[i]) return fmi2Error;
-        strcpy(l->categories[i], name);
+        strcpy(l->categories[i], category);
         l->nCategories = i + 1;
     }
     l->loggingOn = loggingOn ? 1 : 0;
     return fmi2OK;
 }
 
-/* Every other call is forwarded as it is, and its status settled against what was logged. */
-#define FORWARD(name, params, args)                                      \
-    fmi2Status fmi2##name params {                                       \
-        Layer *l = (Layer *)c;                                           \
-        if (!l) return fmi2Error;                                        \
-        l->errorLogged = 0;                                              \
-        return settle(l, api.name args);                                 \
+/* The start of every function of an instance: a NULL instance, or one in a state outside the mask, is refused. */
+#define BEGIN(name, mask)                                                \
+    Layer *l = (Layer *)c;                                               \
+    if (!l) return fmi2Error;                                            \
+    if (allowed(l, "fmi2" #name, mask) != fmi2OK) return fmi2Error;
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    BEGIN(SetupExperiment, INSTANTIATED)
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime)))
+        return refuse(l, "fmi2SetupExperiment", "startTime = %g s, stopTime = %g s: the start must be finite and "
+                      "the stop, if defined, not before it", startTime, stopTime);
+    fmi2Status status = settle(l, "fmi2SetupExperiment",
+                               api.SetupExperiment(l->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
+    if (status <= fmi2Warning) l->startTime = startTime;
+    return status;
+}
+
+/* A forwarded state change: the instance moves to ``next`` if the inner call succeeded. */
+static fmi2Status move(Layer *l, const char *function, fmi2Status status, int next) {
+    status = settle(l, function, status);
+    if (status <= fmi2Warning) l->state = next;
+    return status;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    BEGIN(EnterInitializationMode, INSTANTIATED)
+    return move(l, "fmi2EnterInitializationMode", api.EnterInitializationMode(l->inner), INITIALIZATION);
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    BEGIN(ExitInitializationMode, INITIALIZATION)
+    /* refused (e.g. a testbed that does not answer): the instance stays in initialization mode */
+    l->time = l->startTime;
+    return move(l, "fmi2ExitInitializationMode", api.ExitInitializationMode(l->inner), STEP_COMPLETE);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    BEGIN(Terminate, STEP_COMPLETE | STEP_FAILED)
+    fmi2Status status = settle(l, "fmi2Terminate", api.Terminate(l->inner));
+    if (status != fmi2Fatal) l->state = TERMINATED;
+    return status;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    BEGIN(Reset, LIVE)
+    fmi2Status status = move(l, "fmi2Reset", api.Reset(l->inner), INSTANTIATED);
+    if (l->state == INSTANTIATED) l->startTime = 0.0;
+    return status;
+}
+
+/* Getters and setters: forwarded in their states, with the arrays checked. */
+#define ACCESS(name, mask, valueType)                                                                      \
+    fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, valueType value[]) { \
+        BEGIN(name, mask)                                                                                  \
+        if (nvr > 0 && (!vr || !value))                                                                    \
+            return refuse(l, "fmi2" #name, "%s is NULL with nvr = %zu", !vr ? "vr" : "value", nvr);        \
+        return settle(l, "fmi2" #name, api.name(l->inner, vr, nvr, value));                                 \
     }
 
-FORWARD(SetupExperiment, (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime), (l->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
-FORWARD(EnterInitializationMode, (fmi2Component c), (l->inner))
-FORWARD(ExitInitializationMode, (fmi2Component c), (l->inner))
-FORWARD(Terminate, (fmi2Component c), (l->inner))
-FORWARD(Reset, (fmi2Component c), (l->inner))
-FORWARD(GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]), (l->inner, vr, nvr, value))
-FORWARD(GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]), (l->inner, vr, nvr, value))
-FORWARD(GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]), (l->inner, vr, nvr, value))
-FORWARD(GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]), (l->inner, vr, nvr, value))
-FORWARD(SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]), (l->inner, vr, nvr, value))
-FORWARD(SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]), (l->inner, vr, nvr, value))
-FORWARD(SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]), (l->inner, vr, nvr, value))
-FORWARD(SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]), (l->inner, vr, nvr, value))
-FORWARD(GetFMUstate, (fmi2Component c, fmi2FMUstate *state), (l->inner, state))
-FORWARD(SetFMUstate, (fmi2Component c, fmi2FMUstate state), (l->inner, state))
-FORWARD(FreeFMUstate, (fmi2Component c, fmi2FMUstate *state), (l->inner, state))
-FORWARD(SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate state, size_t *size), (l->inner, state, size))
-FORWARD(SerializeFMUstate, (fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size), (l->inner, state, bytes, size))
-FORWARD(DeSerializeFMUstate, (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state), (l->inner, bytes, size, state))
-FORWARD(GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown, const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]), (l->inner, vUnknown, nUnknown, vKnown, nKnown, dvKnown, dvUnknown))
-FORWARD(SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[], const fmi2Real value[]), (l->inner, vr, nvr, order, value))
-FORWARD(GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[], fmi2Real value[]), (l->inner, vr, nvr, order, value))
-FORWARD(DoStep, (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint), (l->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint))
-FORWARD(CancelStep, (fmi2Component c), (l->inner))
-FORWARD(GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status *value), (l->inner, s, value))
-FORWARD(GetRealStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Real *value), (l->inner, s, value))
-FORWARD(GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer *value), (l->inner, s, value))
-FORWARD(GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value), (l->inner, s, value))
-FORWARD(GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String *value), (l->inner, s, value))
+ACCESS(GetReal, GETTABLE, fmi2Real)
+ACCESS(GetInteger, GETTABLE, fmi2Integer)
+ACCESS(GetBoolean, GETTABLE, fmi2Boolean)
+ACCESS(GetString, GETTABLE, fmi2String)
+ACCESS(SetReal, SETTABLE, const fmi2Real)
+ACCESS(SetInteger, SETTABLE, const fmi2Integer)
+ACCESS(SetBoolean, SETTABLE, const fmi2Boolean)
+ACCESS(SetString, SETTABLE, const fmi2String)
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    BEGIN(DoStep, STEP_COMPLETE)
+    if (!(isfinite(communicationStepSize) && communicationStepSize > 0.0))
+        return refuse(l, "fmi2DoStep", "the communication step size is %g s; it must be a finite number > 0 s",
+                      communicationStepSize);
+    /* a step starts where the last one ended; the importer's own sum of the two may differ by rounding */
+    double tolerance = 1e-6 * communicationStepSize + 1e-12 * fabs(l->time);
+    if (!(fabs(currentCommunicationPoint - l->time) <= tolerance))
+        return refuse(l, "fmi2DoStep", "the step starts at t = %.16g s, but the instance is at t = %.16g s "
+                      "(the start time, or the end of the last step): a step must start where the last one ended",
+                      currentCommunicationPoint, l->time);
+    fmi2Status status = settle(l, "fmi2DoStep", api.DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
+                                                          noSetFMUStatePriorToCurrentPoint));
+    if (status <= fmi2Warning)
+        l->time = currentCommunicationPoint + communicationStepSize;
+    else if (status == fmi2Discard)
+        l->state = STEP_FAILED;  /* the model kept its state at the start of the step */
+    return status;
+}
+
+/* What a co-simulation step can tell: the time of the last completed step, and that the FMU
+   never asks to end the simulation. Other kinds concern pending steps, which never occur here:
+   fmi2Discard, the standard's answer for a status that is not available. */
+#define STATUS(name, valueType, kind, answer)                                          \
+    fmi2Status fmi2##name(fmi2Component c, const fmi2StatusKind s, valueType *value) { \
+        BEGIN(name, STEP_COMPLETE | STEP_FAILED | TERMINATED)                          \
+        if (s != (kind)) return fmi2Discard;                                           \
+        if (!value) return refuse(l, "fmi2" #name, "value is NULL");                   \
+        *value = (answer);                                                             \
+        return fmi2OK;                                                                 \
+    }
+
+#define NONE ((fmi2StatusKind)-1) /* no status kind of this type */
+STATUS(GetStatus, fmi2Status, NONE, fmi2OK)
+STATUS(GetRealStatus, fmi2Real, fmi2LastSuccessfulTime, l->time)
+STATUS(GetIntegerStatus, fmi2Integer, NONE, 0)
+STATUS(GetBooleanStatus, fmi2Boolean, fmi2Terminated, fmi2False)
+STATUS(GetStringStatus, fmi2String, NONE, "")
+
+/* What the modelDescription declares absent: refused, whatever pythonfmu would have done. */
+#define ABSENT(name, params, declared)                                    \
+    fmi2Status fmi2##name params {                                        \
+        BEGIN(name, LIVE)                                                 \
+        return refuse(l, "fmi2" #name, "not supported: %s", declared);    \
+    }
+
+/* their arguments are not read */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#define NO_STATE "this FMU declares canGetAndSetFMUstate=\"false\""
+ABSENT(GetFMUstate, (fmi2Component c, fmi2FMUstate *state), NO_STATE)
+ABSENT(SetFMUstate, (fmi2Component c, fmi2FMUstate state), NO_STATE)
+ABSENT(FreeFMUstate, (fmi2Component c, fmi2FMUstate *state), NO_STATE)
+ABSENT(SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate state, size_t *size), NO_STATE)
+ABSENT(SerializeFMUstate, (fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size), NO_STATE)
+ABSENT(DeSerializeFMUstate, (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state), NO_STATE)
+ABSENT(GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
+                                  const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[],
+                                  fmi2Real dvUnknown[]),
+       "this FMU declares providesDirectionalDerivative=\"false\"")
+ABSENT(SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+                                 const fmi2Real value[]),
+       "this FMU declares canInterpolateInputs=\"false\"")
+ABSENT(GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+                                  fmi2Real value[]),
+       "this FMU declares maxOutputDerivativeOrder=\"0\"")
+ABSENT(CancelStep, (fmi2Component c), "fmi2DoStep never returns fmi2Pending (canRunAsynchronuously=\"false\")")
+#pragma GCC diagnostic pop

@@ -5,7 +5,7 @@
  * t, x, x_dot, theta, theta_dot, F_a per communication point as CSV.
  *
  * usage: host PLANT_DIR PLANT_ID CONTROLLER_DIR CONTROLLER_ID STEPS H
- *             VR_PLANT_OUT(4) VR_CONTROLLER_IN(4) VR_CONTROLLER_F_A VR_PLANT_F_A
+ *             VR_PLANT_OUT(4) VR_CONTROLLER_IN(4) VR_CONTROLLER_F_A VR_PLANT_F_A PLANT_GUID CONTROLLER_GUID
  * A pythonfmu FMU needs libpython in the process: run it with LD_PRELOAD=libpython3.x.so.
  */
 #include <dlfcn.h>
@@ -48,7 +48,7 @@ static void *symbol(void *library, const char *name) {
     return found;
 }
 
-static void load(Fmu *f, const char *dir, const char *id, const char *instance) {
+static void load(Fmu *f, const char *dir, const char *id, const char *guid, const char *instance) {
     char path[4096], uri[4200];
     snprintf(path, sizeof(path), "%s/binaries/linux64/%s.so", dir, id);
     f->library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
@@ -63,17 +63,17 @@ static void load(Fmu *f, const char *dir, const char *id, const char *instance) 
     f->terminate = symbol(f->library, "fmi2Terminate");
     f->free_instance = symbol(f->library, "fmi2FreeInstance");
     snprintf(uri, sizeof(uri), "file://%s/resources", dir);
-    f->c = f->instantiate(instance, fmi2CoSimulation, "", uri, &callbacks, fmi2False, fmi2False);
+    f->c = f->instantiate(instance, fmi2CoSimulation, guid, uri, &callbacks, fmi2False, fmi2False);
     if (!f->c) { fprintf(stderr, "fmi2Instantiate of %s failed\n", id); exit(2); }
 }
 
 #define CHECK(call) do { if ((call) > fmi2Warning) { fprintf(stderr, "%s failed at step %d\n", #call, k); return 1; } } while (0)
 
 int main(int argc, char **argv) {
-    if (argc != 17) { fprintf(stderr, "usage: see host.c\n"); return 2; }
+    if (argc != 19) { fprintf(stderr, "usage: see host.c\n"); return 2; }
     Fmu plant, controller;
-    load(&plant, argv[1], argv[2], "plant");
-    load(&controller, argv[3], argv[4], "controller");
+    load(&plant, argv[1], argv[2], argv[17], "plant");
+    load(&controller, argv[3], argv[4], argv[18], "controller");
     const int steps = atoi(argv[5]);
     const double h = atof(argv[6]);
     fmi2ValueReference plant_out[4], controller_in[4], controller_force, plant_force;
