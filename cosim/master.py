@@ -43,6 +43,14 @@ OVERRUN_ACTIONS = ("warn", "abort")
 OVERRUN_TOLERANCE = 0.5
 SPIN = 0.0005  # [s] of each wait spent spinning rather than sleeping
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+#: what a user can do about a call that failed with each status
+_WHAT_TO_DO = {
+    2: "the FMU could not compute this step (its log above says why): try a smaller step (--step) or other "
+       "parameters",
+    3: "the FMU refused a call or a value (its log above names it): correct that input or parameter and run again",
+    4: "the FMU failed inside (its log above shows the exception): a fault of that FMU, not of the scenario; "
+       "report it to the FMU's author with this log",
+}
 
 
 class StepFailure(RuntimeError):
@@ -416,8 +424,9 @@ class Master:
             raise self._failure(unit, f"fmi2{function[0].upper()}{function[1:]}", failure.status, k, time) from None
 
     def _failure(self, unit, function, status, k, time):
+        advice = f"\n  {_WHAT_TO_DO[status]}" if status in _WHAT_TO_DO else ""
         return StepFailure(f"{unit.name}: {function} returned {_STATUS[status] if 0 <= status < 6 else status} "
-                           f"at step {k}, t = {time:.6g} s{self._last_log(unit)}", k, time)
+                           f"at step {k}, t = {time:.6g} s{self._last_log(unit)}{advice}", k, time)
 
     def _set_start_values(self, unit, parameters, k, time):
         for variable_name, value in parameters.items():

@@ -1,6 +1,8 @@
 """A co-simulation FMU instance for tests: fmpy's FMU2Slave with its log captured and the
 status of each call returned instead of raised."""
 import ctypes
+import zipfile
+from pathlib import Path
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -66,3 +68,27 @@ class Instance:
     def free(self):
         self.slave.terminate()
         self.slave.freeInstance()
+
+
+def faulty_copy(fmu, folder):
+    """A copy of the plant FMU whose model raises a Python exception in a step at t >= 0.5 s (a
+    bug in a model), under a module name of its own so that it loads beside the real plant."""
+    with zipfile.ZipFile(fmu) as source:
+        members = {info.filename: source.read(info) for info in source.infolist()}
+    unique = members["resources/slavemodule.txt"].decode().removesuffix("_entry")
+    faulty = f"{unique}faulty"
+    copy = Path(folder) / "FaultyPlant.fmu"
+    with zipfile.ZipFile(copy, "w") as target:
+        for name, data in members.items():
+            if name.startswith("resources/"):
+                name = name.replace(unique, faulty)
+                if name.endswith(".py") or name.endswith(".txt"):
+                    data = data.decode().replace(unique, faulty).encode()
+                if name.endswith("fmu_plant/crane_plant.py"):
+                    data = data.decode().replace(
+                        "    def step(self, current_time, step_size):\n",
+                        "    def step(self, current_time, step_size):\n"
+                        "        if current_time >= 0.5:\n"
+                        "            raise RuntimeError('injected fault')\n", 1).encode()
+            target.writestr(name, data)
+    return copy

@@ -6,12 +6,11 @@ do not start where the last one ended, another build's GUID, functions the FMU d
 lacks, and a model exception (fmi2Fatal) that must not take the host process with it."""
 import ctypes
 import gc
-import zipfile
 from pathlib import Path
 
 import pytest
 
-from fmi_instance import DISCARD, ERROR, FATAL, OK, Instance
+from fmi_instance import DISCARD, ERROR, FATAL, OK, Instance, faulty_copy
 
 LAST_SUCCESSFUL_TIME, TERMINATED_STATUS = 2, 3  # fmi2StatusKind
 H = 0.005
@@ -197,30 +196,6 @@ def test_model_exchange_is_refused(fmus):
     component, log = _instantiate(fmus["CraneController"], guid, 0)
     assert component is None
     assert "this FMU supports co-simulation only; fmuType must be fmi2CoSimulation (1)" in log[-1][2]
-
-
-def faulty_copy(fmu, folder):
-    """A copy of the plant FMU whose model raises a Python exception in a step at t >= 0.5 s (a
-    bug in a model), under a module name of its own so that it loads beside the real plant."""
-    with zipfile.ZipFile(fmu) as source:
-        members = {info.filename: source.read(info) for info in source.infolist()}
-    unique = members["resources/slavemodule.txt"].decode().removesuffix("_entry")
-    faulty = f"{unique}faulty"
-    copy = Path(folder) / "FaultyPlant.fmu"
-    with zipfile.ZipFile(copy, "w") as target:
-        for name, data in members.items():
-            if name.startswith("resources/"):
-                name = name.replace(unique, faulty)
-                if name.endswith(".py") or name.endswith(".txt"):
-                    data = data.decode().replace(unique, faulty).encode()
-                if name.endswith("fmu_plant/crane_plant.py"):
-                    data = data.decode().replace(
-                        "    def step(self, current_time, step_size):\n",
-                        "    def step(self, current_time, step_size):\n"
-                        "        if current_time >= 0.5:\n"
-                        "            raise RuntimeError('injected fault')\n", 1).encode()
-            target.writestr(name, data)
-    return copy
 
 
 def test_a_model_exception_ends_the_instance_but_not_the_host(fmus, tmp_path):

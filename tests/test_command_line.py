@@ -8,6 +8,7 @@ import zipfile
 import pytest
 
 from cosim_helpers import E1_BODY, cosim, results, write_scenario
+from fmi_instance import faulty_copy
 
 
 def test_list_names_every_scenario():
@@ -136,6 +137,18 @@ def test_an_fmu_failing_mid_run_stops_with_its_message_and_keeps_the_rows(fmus, 
     assert "stopped at step 200 (t = 1 s)" in done.stderr
     assert "controller: fmi2SetReal returned error" in done.stderr
     assert "x_d = nan refused" in done.stderr
+    assert "the FMU refused a call or a value (its log above names it): correct that input" in done.stderr
     assert len(results(out / "results.csv")) == 200  # every row before the failure
     assert not (out / "metrics.json").exists()
     shutil.rmtree(out)
+
+
+def test_a_model_exception_mid_run_stops_with_advice_and_keeps_the_rows(fmus, tmp_path):
+    out = tmp_path / "out"
+    done = cosim("run", "e1-proposed", "--swap", f"plant={faulty_copy(fmus['CranePlant'], tmp_path)}", "--out", out)
+    assert done.returncode == 1
+    assert "stopped at step 100 (t = 0.5 s): plant: fmi2DoStep returned fatal" in done.stderr
+    assert "RuntimeError('injected fault')" in done.stderr
+    assert "a fault of that FMU, not of the scenario; report it to the FMU's author with this log" in done.stderr
+    assert f"the 101 rows before it are in {out / 'results.csv'}" in done.stderr
+    assert len(results(out / "results.csv")) == 101
