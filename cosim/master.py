@@ -23,6 +23,7 @@ import gc
 import math
 import sys
 import time as wall
+import zipfile
 from dataclasses import dataclass, field
 
 from fmpy import calloc, free, read_model_description
@@ -114,6 +115,14 @@ class _Unit:
 
 
 def _load(component):
+    try:
+        with zipfile.ZipFile(component.source) as archive:
+            member = scratch.climbing_member(archive.namelist())
+    except (zipfile.BadZipFile, OSError):
+        member = None  # read_model_description says what is wrong with it
+    if member is not None:
+        raise ConfigurationError([f"component {component.name!r}: {component.source}: member {member!r} would be "
+                                  "written outside the extraction folder; the archive is refused"])
     try:
         description = read_model_description(component.source)
     except Exception as error:  # fmpy raises many kinds for a missing or malformed FMU

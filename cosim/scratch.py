@@ -12,6 +12,7 @@ import atexit
 import os
 import shutil
 import tempfile
+from pathlib import PurePosixPath
 
 from fmpy import extract
 
@@ -33,6 +34,16 @@ def fmu_folder(path):
     if key not in _FMUS:
         _FMUS[key] = extract(path, folder("fmu_"))
     return str(_FMUS[key])
+
+
+def climbing_member(names):
+    """The first archive member name that would be written outside the extraction folder
+    (absolute, with "..", a drive or a backslash), or None."""
+    for member in names:
+        pure = PurePosixPath(member)
+        if pure.is_absolute() or ".." in pure.parts or ":" in member or "\\" in member:
+            return member
+    return None
 
 
 def remove_all():

@@ -9,7 +9,7 @@ step, input signals no FMU produces, metric roles) goes into one annotation of t
 import json
 import xml.etree.ElementTree as ET
 import zipfile
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 from . import scratch
 from .system import Component, ConfigurationError, Connection, Signal, System
@@ -159,10 +159,9 @@ def _extract(path):
     except (zipfile.BadZipFile, OSError) as error:
         raise ConfigurationError([f"{path}: not a readable SSP archive: {error}"]) from None
     with archive:
-        for member in archive.namelist():
-            pure = PurePosixPath(member)
-            if pure.is_absolute() or ".." in pure.parts or ":" in member or "\\" in member:
-                raise ConfigurationError([f"{path}: member {member!r} would be written outside the extraction folder"])
+        member = scratch.climbing_member(archive.namelist())
+        if member is not None:
+            raise ConfigurationError([f"{path}: member {member!r} would be written outside the extraction folder"])
         if "SystemStructure.ssd" not in archive.namelist():
             raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
         folder = scratch.folder("ssp_")

@@ -53,6 +53,33 @@ def test_missing_fmu_file(fmus, tmp_path):
     _refused(tmp_path, "run", path, expect=["component 'plant': cannot read FMU", "nowhere.fmu"])
 
 
+def _copy_with(fmu, path, extra):
+    """A copy of an FMU archive with extra members {name: bytes}."""
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(path, "w") as target:
+        for info in source.infolist():
+            target.writestr(info.filename, source.read(info))
+        for name, data in extra.items():
+            target.writestr(name, data)
+    return path
+
+
+@pytest.mark.parametrize("make, expect", [
+    (lambda fmus, path: path.write_bytes(b"garbage") and path, "cannot read FMU {path}: File is not a zip file"),
+    (lambda fmus, path: zipfile.ZipFile(path, "w").close() or path,
+     "cannot read FMU {path}: \"There is no item named 'modelDescription.xml' in the archive\""),
+    (lambda fmus, path: _copy_with(fmus["CranePlant"], path, {"../../escaped.txt": b"x"}),
+     "{path}: member '../../escaped.txt' would be written outside the extraction folder; the archive is refused"),
+    (lambda fmus, path: _copy_with(fmus["CranePlant"], path, {"/etc/escaped.txt": b"x"}),
+     "{path}: member '/etc/escaped.txt' would be written outside"),
+])
+def test_a_corrupt_fmu_archive(fmus, tmp_path, make, expect):
+    path = tmp_path / "Bad.fmu"
+    make(fmus, path)
+    _refused(tmp_path, "run", "e1-proposed", "--swap", f"plant={path}",
+             expect=[f"component 'plant': {expect.format(path=path)}"])
+    assert not (tmp_path / "escaped.txt").exists() and not (tmp_path.parent / "escaped.txt").exists()
+
+
 def _with_connections(fmus, tmp_path, *connections):
     listed = ", ".join(f'"{c}"' for c in connections)
     body = E1_BODY.replace('description = "E1 with the built FMUs"', f'description = "E1"\nconnections = [{listed}]')
