@@ -3,6 +3,7 @@ line that names the variable, the value and what is allowed, and an instance tha
 import math
 
 import pytest
+from fmpy import read_model_description
 
 from fmi_instance import DISCARD, ERROR, OK, Instance
 
@@ -39,6 +40,41 @@ def test_plant_refuses_a_bad_parameter(plant, name, value, allowed):
     plant.initialize()  # the instance still works
     assert plant.get(name) == float(plant.variables[name].start)  # and the bad value was not taken
     assert plant.call("doStep", 0.0, 0.005)[0] == OK
+
+
+MODELS = ("CranePlant", "CraneController", "EnergyController", "CraneTestbed")
+
+
+def _settable(fmu):
+    """The Real and Integer parameters and inputs of an FMU, as fmpy reads its modelDescription."""
+    return [v for v in read_model_description(fmu).modelVariables
+            if v.causality in ("parameter", "input") and v.type in ("Real", "Integer")]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_every_declared_range_is_enforced_to_the_last_bit(fmus, model):
+    """The XML's min and max are the truth: each bound is taken, the next number beyond it is
+    refused, and every Real refuses NaN and the infinities."""
+    instance = Instance(fmus[model])
+    checked = 0
+    for variable in _settable(fmus[model]):
+        number = float if variable.type == "Real" else int
+        beyond = {"Real": lambda bound, way: math.nextafter(bound, way * math.inf),
+                  "Integer": lambda bound, way: bound + way}[variable.type]
+        for bound, way in ((variable.min, -1), (variable.max, 1)):
+            if bound is None:
+                continue
+            assert instance.set(**{variable.name: number(bound)}) == OK, (variable.name, bound)
+            outside = beyond(number(bound), way)
+            assert instance.set(**{variable.name: outside}) == ERROR, (variable.name, outside)
+            assert f"{variable.name} = {outside!r} refused" in _refusal(instance)
+            checked += 1
+        if variable.type == "Real":
+            for value in (math.nan, math.inf, -math.inf):
+                assert instance.set(**{variable.name: value}) == ERROR, (variable.name, value)
+                assert f"{variable.name} = {value!r} refused" in _refusal(instance)
+    assert checked >= 4
+    instance.slave.freeInstance()
 
 
 @pytest.mark.parametrize("name, value", [("alpha", 0.0), ("alpha", -1.0), ("k_p", math.inf), ("kappa", math.nan),
