@@ -34,7 +34,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from . import scratch
 from . import signals as signal_sources
 from .exchange import CallFailed, Exchange
-from .system import ConfigurationError, Connection
+from .system import ConfigurationError, Connection, refuse_declarations
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 OVERRUN_ACTIONS = ("warn", "abort")
@@ -115,14 +115,19 @@ class _Unit:
 
 
 def _load(component):
+    where = f"component {component.name!r}: {component.source}"
+    member = xml = None
     try:
         with zipfile.ZipFile(component.source) as archive:
             member = scratch.climbing_member(archive.namelist())
-    except (zipfile.BadZipFile, OSError):
-        member = None  # read_model_description says what is wrong with it
+            xml = archive.read("modelDescription.xml")
+    except (zipfile.BadZipFile, OSError, KeyError):
+        pass  # read_model_description says what is wrong with it
     if member is not None:
-        raise ConfigurationError([f"component {component.name!r}: {component.source}: member {member!r} would be "
-                                  "written outside the extraction folder; the archive is refused"])
+        raise ConfigurationError([f"{where}: member {member!r} would be written outside the extraction folder; "
+                                  "the archive is refused"])
+    if xml is not None:
+        refuse_declarations(xml, f"{where}: modelDescription.xml")
     try:
         description = read_model_description(component.source)
     except Exception as error:  # fmpy raises many kinds for a missing or malformed FMU

@@ -12,7 +12,7 @@ import zipfile
 from pathlib import Path
 
 from . import scratch
-from .system import Component, ConfigurationError, Connection, Signal, System
+from .system import Component, ConfigurationError, Connection, Signal, System, refuse_declarations
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -144,8 +144,7 @@ def _metric_roles(master, roles, their_name):
 
 # --- reading ---------------------------------------------------------------------------------
 def _parse(data, where):
-    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
-        raise ConfigurationError([f"{where}: document type declarations and entities are refused"])
+    refuse_declarations(data, where)
     try:
         return ET.fromstring(data)
     except ET.ParseError as error:

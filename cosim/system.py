@@ -111,3 +111,10 @@ def read_document(path, what, parse, parse_error, format_name):
         raise ConfigurationError([f"{what} {path} does not exist"]) from None
     except parse_error as error:
         raise ConfigurationError([f"{path}: not valid {format_name}: {error}"]) from None
+
+
+def refuse_declarations(data, where):
+    """Refuse XML (bytes) with a document type declaration or entities: an external entity reads
+    files or URLs into the document, and entities can expand without bound."""
+    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+        raise ConfigurationError([f"{where}: document type declarations and entities are refused"])

@@ -53,11 +53,17 @@ def test_missing_fmu_file(fmus, tmp_path):
     _refused(tmp_path, "run", path, expect=["component 'plant': cannot read FMU", "nowhere.fmu"])
 
 
+#: a modelDescription that would read a file of the host into the FMU's description
+XXE = (b'<?xml version="1.0"?><!DOCTYPE fmiModelDescription [<!ENTITY secret SYSTEM "file:///etc/hostname">]>'
+       b'<fmiModelDescription fmiVersion="2.0" modelName="&secret;" guid="x"/>')
+
+
 def _copy_with(fmu, path, extra):
-    """A copy of an FMU archive with extra members {name: bytes}."""
+    """A copy of an FMU archive with members {name: bytes} added or replaced."""
     with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(path, "w") as target:
         for info in source.infolist():
-            target.writestr(info.filename, source.read(info))
+            if info.filename not in extra:
+                target.writestr(info.filename, source.read(info))
         for name, data in extra.items():
             target.writestr(name, data)
     return path
@@ -71,6 +77,8 @@ def _copy_with(fmu, path, extra):
      "{path}: member '../../escaped.txt' would be written outside the extraction folder; the archive is refused"),
     (lambda fmus, path: _copy_with(fmus["CranePlant"], path, {"/etc/escaped.txt": b"x"}),
      "{path}: member '/etc/escaped.txt' would be written outside"),
+    (lambda fmus, path: _copy_with(fmus["CranePlant"], path, {"modelDescription.xml": XXE}),
+     "{path}: modelDescription.xml: document type declarations and entities are refused"),
 ])
 def test_a_corrupt_fmu_archive(fmus, tmp_path, make, expect):
     path = tmp_path / "Bad.fmu"
