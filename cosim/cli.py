@@ -267,6 +267,11 @@ def main(argv=None):
     except StudyStopped as stopped:
         print(f"crane-cosim: the study stopped: {stopped}", file=sys.stderr)
         return 1
+    except OSError as error:  # a folder that cannot be made or written to
+        where = f": {error.filename}" if error.filename else ""
+        print(f"crane-cosim: {error.strerror or error}{where}; choose another --out folder, or check its "
+              "permissions and the free space", file=sys.stderr)
+        return 2
 
 
 def entry():

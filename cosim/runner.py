@@ -56,6 +56,9 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
                             f"{failure}\nthe {recorder.rows} rows before it are in {results_path}") from None
         except KeyboardInterrupt:
             raise RunFailed(f"{system.name}: interrupted; the {recorder.rows} rows before it are in {results_path}") from None
+        except OSError as error:  # e.g. the disk filled up while results.csv grew
+            raise RunFailed(f"{system.name}: the run stopped: {error}\nthe {recorder.rows} rows before it are in "
+                            f"{results_path}") from None
     results = np.genfromtxt(results_path, delimiter=",", names=True, deletechars="", dtype=float)
     roles = system.annotations.get("metrics")
     # with a coarser output the metrics are those of the recorded rows (F_a held over each interval)

@@ -1,5 +1,6 @@
 """crane-cosim: the commands, and every bad input refused before any step with a clear message
 and nothing written; an FMU that fails mid-run stops the run and keeps the rows before it."""
+import errno
 import json
 import shutil
 import xml.etree.ElementTree as ET
@@ -7,6 +8,7 @@ import zipfile
 
 import pytest
 
+from cosim import recording, runner, scenario
 from cosim_helpers import E1_BODY, cosim, results, write_scenario
 from fmi_instance import faulty_copy
 
@@ -187,3 +189,26 @@ def test_a_model_exception_mid_run_stops_with_advice_and_keeps_the_rows(fmus, tm
     assert "a fault of that FMU, not of the scenario; report it to the FMU's author with this log" in done.stderr
     assert f"the 101 rows before it are in {out / 'results.csv'}" in done.stderr
     assert len(results(out / "results.csv")) == 101
+
+
+def test_an_output_folder_that_cannot_be_made(tmp_path):
+    (tmp_path / "file").write_text("")
+    done = cosim("run", "e1-proposed", "--out", tmp_path / "file" / "out")
+    assert done.returncode == 2
+    assert f"crane-cosim: Not a directory: {tmp_path / 'file' / 'out'}; choose another --out folder" in done.stderr
+
+
+def test_a_disk_that_fills_up_mid_run_keeps_the_rows_written(fmus, monkeypatch, tmp_path):
+    full = OSError(errno.ENOSPC, "No space left on device")
+    write = recording.CsvRecorder.__call__
+
+    def record(self, time, values):
+        if self.rows == 300:
+            raise full
+        write(self, time, values)
+    monkeypatch.setattr(recording.CsvRecorder, "__call__", record)
+    with pytest.raises(runner.RunFailed) as stopped:
+        runner.run(scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY)), tmp_path)
+    assert "e1: the run stopped: [Errno 28] No space left on device" in str(stopped.value)
+    assert f"the 300 rows before it are in {tmp_path / 'results.csv'}" in str(stopped.value)
+    assert len(results(tmp_path / "results.csv")) == 300
