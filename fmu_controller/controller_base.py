@@ -1,5 +1,7 @@
 """What both crane controllers share: ports, friction feed-forward, the actuator limit, and
 rate estimation from positions. A controller subclass supplies ``resultant_force``."""
+import math
+
 from crane import contract
 from crane.estimator import filtered_difference
 from crane.laws import actuator_force
@@ -60,6 +62,10 @@ class Controller(model.Model):
         self.F = self.resultant_force(self.x - self.x_d, self.theta, x_dot, theta_dot)
         self.F_a = actuator_force(self.F, x_dot, self.friction_compensation, self.F_r0, self.epsilon,
                                   self.k_r, self.F_a_limit if self.use_force_limit else None)
+        if not math.isfinite(self.F_a):  # finite inputs far beyond any crane (|x| ~ 1e308) overflow the law
+            self.refuse(f"the law gives F_a = {self.F_a!r} N at x = {self.x!r} m, x_dot = {x_dot!r} m/s, "
+                        f"theta = {self.theta!r} rad, theta_dot = {theta_dot!r} rad/s, x_d = {self.x_d!r} m: "
+                        "these inputs are far outside any crane's range")
 
     def step(self, current_time, step_size):
         self.refresh()  # the rates at this sample, from the inputs set for it

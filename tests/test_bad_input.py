@@ -93,6 +93,23 @@ def test_controller_refuses_a_non_finite_input(controller, name, value):
     assert math.isfinite(controller.get("F_a"))
 
 
+@pytest.mark.parametrize("model, inputs, named", [
+    ("CraneController", {"x_dot": 1e308, "theta_dot": -1e308}, "x_dot = 1e+308 m/s"),  # the damping overflows
+    ("EnergyController", {"x": 1e308, "x_d": -1e308}, "x = 1e+308 m"),  # e_x = x - x_d overflows
+])
+def test_a_law_that_overflows_on_absurd_inputs_says_so(fmus, model, inputs, named):
+    """Finite inputs that no crane gives, where a law is not finite."""
+    instance = Instance(fmus[model])
+    instance.initialize()
+    assert instance.set(**inputs) == OK
+    assert instance.call("getReal", [instance.vr["F_a"]])[0] == ERROR
+    assert "the law gives F_a = " in _refusal(instance)
+    assert named in _refusal(instance) and "far outside any crane's range" in _refusal(instance)
+    assert instance.set(**{name: 0.0 for name in inputs}) == OK  # back to a crane's inputs
+    assert math.isfinite(instance.get("F_a"))
+    instance.slave.freeInstance()
+
+
 def test_plant_refuses_a_non_finite_force(plant):
     plant.initialize()
     assert plant.set(F_a=math.nan) == ERROR
