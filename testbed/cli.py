@@ -1,25 +1,33 @@
 """``crane-testbed``: serve the testbed protocol from an emulated crane (see testbed/emulator.py)."""
 import argparse
+import errno
 import logging
 import math
 import signal
 import sys
 
-from crane import parameters
+from crane import contract, parameters
 
 from .emulator import Emulator, Faults, Settings
+
+
+#: the plant parameters --set can change, declared (with their valid ranges) as the plant FMU's
+DECLARED = {v.name: v for v in (*contract.crane_model("TESTBED"), *contract.friction_model("TESTBED"))}
 
 
 def _plant(assignments):
     plant = dict(parameters.TESTBED)
     for text in assignments or []:
         name, sep, value = text.partition("=")
-        if not sep or name not in plant:
-            raise SystemExit(f"crane-testbed: --set {text!r}: expected NAME=VALUE with NAME one of {', '.join(plant)}")
+        if not sep or name not in DECLARED:
+            raise SystemExit(f"crane-testbed: --set {text!r}: expected NAME=VALUE with NAME one of {', '.join(DECLARED)}")
         try:
             plant[name] = float(value)
         except ValueError:
             raise SystemExit(f"crane-testbed: --set {text!r}: {value!r} is not a number") from None
+        problem = DECLARED[name].problem(plant[name])
+        if problem:
+            raise SystemExit(f"crane-testbed: --set {text!r}: {problem}")
     return plant
 
 
@@ -44,18 +52,31 @@ def main(argv=None):
     for name in ("x_resolution", "theta_resolution", "watchdog"):
         if not getattr(args, name) > 0:
             parser.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
+    for name in ("noise_x", "noise_theta", "delay", "silent_after"):
+        value = getattr(args, name)
+        if value is not None and not value >= 0:
+            parser.error(f"--{name.replace('_', '-')} must be >= 0, got {value}")
     if not 0.0 <= args.drop < 1.0:
         parser.error(f"--drop must be in [0, 1), got {args.drop}")
+    if not 0 <= args.port <= 65535:
+        parser.error(f"--port must be in [0, 65535], got {args.port}")
     peer = None
     if args.peer:
         host, _, port = args.peer.rpartition(":")
-        if not host or not port.isdigit():
-            parser.error(f"--peer {args.peer!r}: expected HOST:PORT")
+        if not host or not port.isdigit() or int(port) > 65535:
+            parser.error(f"--peer {args.peer!r}: expected HOST:PORT with PORT in [0, 65535]")
         peer = (host, int(port))
     logging.basicConfig(level=logging.INFO, format="crane-testbed: %(message)s")
     settings = Settings(_plant(args.set), args.x_resolution, math.radians(args.theta_resolution), args.noise_x,
                         math.radians(args.noise_theta), args.rates, args.clock, args.watchdog)
-    emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port, peer)
+    try:
+        emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port,
+                            peer)
+    except OSError as error:
+        advice = ("is another crane-testbed running there? Stop it, or choose another --port"
+                  if error.errno == errno.EADDRINUSE else "--host must be an address of this machine")
+        raise SystemExit(f"crane-testbed: cannot listen on {args.host}:{args.port}: {error.strerror or error}; "
+                         f"{advice}") from None
     signal.signal(signal.SIGTERM, lambda *_: emulator.stop())
     print(f"crane-testbed: {args.clock} emulator listening on {emulator.address[0]}:{emulator.address[1]}", flush=True)
     try:

@@ -12,7 +12,7 @@ from crane import parameters
 from crane.integrate import advance
 from crane.plant import state_derivative
 from fmu_plant.crane_plant import MAX_SUBSTEPS
-from testbed import protocol
+from testbed import cli, protocol
 from testbed.emulator import Emulator, Faults, Settings
 
 
@@ -117,3 +117,30 @@ def test_datagrams_from_another_address_are_dropped(serve):
     assert _ask(client, emulator, 2, 0.005, 0.0).sequence == 2
     assert emulator.counters["foreign"] == 1
     stranger.close()
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--port", "70000"], "--port must be in [0, 65535], got 70000"),
+    (["--set", "M=-1"], "--set 'M=-1': M = -1.0 refused: cart mass must be a finite number in [0.01, 1e+06] kg"),
+    (["--set", "k_r=0.5"], "k_r = 0.5 refused"),
+    (["--set", "mass=1"], "--set 'mass=1': expected NAME=VALUE with NAME one of M, m, l, g, F_r0, epsilon, k_r"),
+    (["--noise-theta", "-0.1"], "--noise-theta must be >= 0, got -0.1"),
+    (["--peer", "127.0.0.1:99999"], "expected HOST:PORT with PORT in [0, 65535]"),
+    (["--host", "10.255.255.254"], "cannot listen on 10.255.255.254:0: Cannot assign requested address; --host must "
+                                   "be an address of this machine"),
+])
+def test_crane_testbed_refuses_bad_arguments_by_name(capsys, arguments, message):
+    with pytest.raises(SystemExit) as refused:
+        cli.main(["--port", "0", *arguments])
+    assert message in f"{refused.value.code}{capsys.readouterr().err}"
+
+
+def test_crane_testbed_on_a_port_in_use_says_what_to_do():
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    port = taken.getsockname()[1]
+    with pytest.raises(SystemExit) as refused:
+        cli.main(["--port", str(port)])
+    taken.close()
+    assert refused.value.code == (f"crane-testbed: cannot listen on 127.0.0.1:{port}: Address already in use; is "
+                                  "another crane-testbed running there? Stop it, or choose another --port")
