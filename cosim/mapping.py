@@ -9,7 +9,7 @@ offset. Unit differences that the FMU declares (mm for m, deg for rad) are conve
 master on top of this; ``ignore`` lists our parameters the FMU has no counterpart for.
 """
 import json
-import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,7 +45,8 @@ def _target(where, value):
             raise ConfigurationError([f"{where}: unknown keys {sorted(unknown)}; allowed are name, factor, offset"])
         factor, offset = value.get("factor", 1.0), value.get("offset", 0.0)
         for key, number in (("factor", factor), ("offset", offset)):
-            if isinstance(number, bool) or not isinstance(number, (int, float)) or not math.isfinite(number):
+            # abs() <= the largest float: finite, and an integer a float can hold (10**309 cannot)
+            if isinstance(number, bool) or not isinstance(number, (int, float)) or not abs(number) <= sys.float_info.max:
                 raise ConfigurationError([f"{where}: {key} must be a finite number, got {number!r}"])
         if factor == 0:
             raise ConfigurationError([f"{where}: factor must not be 0"])

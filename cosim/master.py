@@ -34,7 +34,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from . import scratch
 from . import signals as signal_sources
 from .exchange import CallFailed, Exchange
-from .system import ConfigurationError, Connection, refuse_declarations
+from .system import ConfigurationError, Connection, parse_xml
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 OVERRUN_ACTIONS = ("warn", "abort")
@@ -127,7 +127,7 @@ def _load(component):
         raise ConfigurationError([f"{where}: member {member!r} would be written outside the extraction folder; "
                                   "the archive is refused"])
     if xml is not None:
-        refuse_declarations(xml, f"{where}: modelDescription.xml")
+        parse_xml(xml, f"{where}: modelDescription.xml")  # fmpy's lxml would honour a DTD
     try:
         description = read_model_description(component.source)
     except Exception as error:  # fmpy raises many kinds for a missing or malformed FMU

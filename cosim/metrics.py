@@ -51,6 +51,17 @@ def table_1(time, position, target, angle, force, step, residual_from=RESIDUAL_F
     }
 
 
+ROLES = ("position", "target", "angle", "force")
+
+
+def check_roles(roles, columns):
+    """What is wrong with a scenario's metric roles: each of ``ROLES`` must name a recorded column."""
+    if not isinstance(roles, dict):
+        return [f"metrics must name a recorded column for each of {', '.join(ROLES)}; got {roles!r}"]
+    return [f"metrics.{role} = {roles.get(role)!r} is not a recorded column; the columns are {', '.join(columns)}"
+            for role in ROLES if roles.get(role) not in columns]
+
+
 def from_results(results, roles, step):
     """Table 1 metrics from a results table (``numpy`` structured array or dict of columns)."""
     return table_1(results["time"], results[roles["position"]], results[roles["target"]],

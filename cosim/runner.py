@@ -11,6 +11,7 @@ import numpy as np
 from . import metrics, plots
 from .master import Master, StepFailure
 from .recording import CsvRecorder
+from .system import ConfigurationError
 
 
 class RunFailed(RuntimeError):
@@ -43,6 +44,10 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     ``RunFailed`` when an FMU fails during the run (results.csv is then kept).
     """
     master = Master(system, algorithm, base_dir, real_time, on_overrun)
+    roles = system.annotations.get("metrics")
+    problems = metrics.check_roles(roles, master.columns()) if roles is not None else []
+    if problems:
+        raise ConfigurationError([f"{system.name}: {problem}" for problem in problems])
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("metrics.json", "plot.png"):
@@ -60,7 +65,6 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
             raise RunFailed(f"{system.name}: the run stopped: {error}\nthe {recorder.rows} rows before it are in "
                             f"{results_path}") from None
     results = np.genfromtxt(results_path, delimiter=",", names=True, deletechars="", dtype=float)
-    roles = system.annotations.get("metrics")
     # with a coarser output the metrics are those of the recorded rows (F_a held over each interval)
     summary = metrics.from_results(results, roles, system.step * master.output_every) if roles else None
     if real_time:

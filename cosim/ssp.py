@@ -9,10 +9,11 @@ step, input signals no FMU produces, metric roles) goes into one annotation of t
 import json
 import xml.etree.ElementTree as ET
 import zipfile
+import zlib
 from pathlib import Path
 
 from . import scratch
-from .system import Component, ConfigurationError, Connection, Signal, System, refuse_declarations
+from .system import Component, ConfigurationError, Connection, Signal, System, parse_xml
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -20,6 +21,7 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 ANNOTATION = "org.gantry-crane-fmus.cosim"
 SETTINGS = "{urn:gantry-crane-fmus:cosim}Settings"  # the annotation's element, its text JSON
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+TRUSTED_FUNCTIONS = "crane.signals:"  # the function signals a system file may call
 _TYPES = {bool: "Boolean", int: "Integer", float: "Real", str: "String"}
 
 for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("cosim", "urn:gantry-crane-fmus:cosim")):
@@ -143,28 +145,24 @@ def _metric_roles(master, roles, their_name):
 
 
 # --- reading ---------------------------------------------------------------------------------
-def _parse(data, where):
-    refuse_declarations(data, where)
-    try:
-        return ET.fromstring(data)
-    except ET.ParseError as error:
-        raise ConfigurationError([f"{where}: not well-formed XML: {error}"]) from None
-
-
 def _extract(path):
     """Extract an .ssp archive to a folder removed at exit; refuses members that climb out."""
     try:
-        archive = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as error:
+        with zipfile.ZipFile(path) as archive:
+            member = scratch.climbing_member(archive.namelist())
+            if member is not None:
+                raise ConfigurationError([f"{path}: member {member!r} would be written outside the extraction folder"])
+            if "SystemStructure.ssd" not in archive.namelist():
+                raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
+            folder = scratch.folder("ssp_")
+            archive.extractall(folder)
+    # what a damaged or unusual archive raises: bad CRCs and headers, deflate errors, encryption,
+    # truncation, undecodable names, members that clash with folders or are too long
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, RuntimeError, NotImplementedError,
+            UnicodeDecodeError) as error:
         raise ConfigurationError([f"{path}: not a readable SSP archive: {error}"]) from None
-    with archive:
-        member = scratch.climbing_member(archive.namelist())
-        if member is not None:
-            raise ConfigurationError([f"{path}: member {member!r} would be written outside the extraction folder"])
-        if "SystemStructure.ssd" not in archive.namelist():
-            raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
-        folder = scratch.folder("ssp_")
-        archive.extractall(folder)
+    if not (Path(folder) / "SystemStructure.ssd").is_file():
+        raise ConfigurationError([f"{path}: SystemStructure.ssd in the archive is not a file"])
     return Path(folder) / "SystemStructure.ssd"
 
 
@@ -187,13 +185,44 @@ def _value(node, where):
     raise ConfigurationError([f"{where}: parameter type {kind} is not supported"])
 
 
+def _settings(text, where, problems):
+    """The annotation's JSON object, its signals checked; {} (and a problem) if it is malformed."""
+    try:
+        extra = json.loads(text or "{}")
+    except RecursionError:
+        extra = "nested too deeply"
+    except ValueError as error:  # also an integer beyond Python's 4300 digits
+        extra = str(error)
+    if not isinstance(extra, dict):
+        problems.append(f"{where} must be a JSON object; got {extra!r:.80}")
+        return {}
+    signals = extra.get("signals", {})
+    if not isinstance(signals, dict):
+        problems.append(f"{where}: 'signals' must be an object of signal name -> settings")
+        extra["signals"] = {}
+        return extra
+    for name, spec in list(signals.items()):
+        targets = spec.get("targets", []) if isinstance(spec, dict) else None
+        if not isinstance(targets, list) or not all(isinstance(t, str) for t in targets):
+            problems.append(f"{where}: signal {name!r} must be an object with 'targets', a list of "
+                            "'component.input' names")
+            del signals[name]
+        elif spec.get("kind") == "function" and not str(spec.get("function", "")).startswith(TRUSTED_FUNCTIONS):
+            # a function signal imports and calls the code it names: from a file made elsewhere,
+            # only the project's own trajectories
+            problems.append(f"{where}: signal {name!r} calls {spec.get('function')!r}; a system file may only call "
+                            f"functions of {TRUSTED_FUNCTIONS.rstrip(':')} (scenario files may call any)")
+            del signals[name]
+    return extra
+
+
 def read(path):
     """A ``System`` from an .ssd file or an .ssp archive."""
     path = Path(path)
     if not path.is_file():
         raise ConfigurationError([f"system file {path} does not exist"])
     ssd = _extract(path) if path.suffix == ".ssp" else path
-    root = _parse(ssd.read_bytes(), str(path))
+    root = parse_xml(ssd.read_bytes(), str(path))
     if root.tag != _q(SSD, "SystemStructureDescription"):
         raise ConfigurationError([f"{path}: the root element is {root.tag}, not ssd:SystemStructureDescription"])
     system = root.find(_q(SSD, "System"))
@@ -211,6 +240,9 @@ def read(path):
         parameters = {}
         for parameter in node.iter(_q(SSV, "Parameter")):
             typed = list(parameter)
+            if not parameter.get("name"):
+                problems.append(f"{path}: a parameter of component {name!r} has no name")
+                continue
             if len(typed) != 1:
                 problems.append(f"{path}: parameter {name}.{parameter.get('name')} needs exactly one typed value")
                 continue
@@ -229,16 +261,16 @@ def read(path):
     for node in root.iter(_q(SSC, "Annotation")):
         settings = node.find(SETTINGS)
         if node.get("type") == ANNOTATION and settings is not None:
-            try:
-                extra = json.loads(settings.text or "{}")
-            except json.JSONDecodeError as error:
-                problems.append(f"{path}: the {ANNOTATION} annotation is not valid JSON: {error}")
+            extra = _settings(settings.text, f"{path}: the {ANNOTATION} annotation", problems)
     experiment = root.find(_q(SSD, "DefaultExperiment"))
-    stop_time = float(experiment.get("stopTime", 20.0)) if experiment is not None else 20.0
-    signals = []
-    for signal_name, spec in extra.pop("signals", {}).items():
-        spec = dict(spec)
-        signals.append(Signal(signal_name, spec.pop("kind", "constant"), spec, list(spec.pop("targets", []))))
+    stop_time = 20.0
+    if experiment is not None:
+        try:
+            stop_time = float(experiment.get("stopTime", 20.0))
+        except ValueError:
+            problems.append(f"{path}: DefaultExperiment stopTime {experiment.get('stopTime')!r} is not a number")
+    signals = [Signal(signal_name, spec.pop("kind", "constant"), spec, spec.pop("targets", []))
+               for signal_name, spec in extra.pop("signals", {}).items()]
     if problems:
         raise ConfigurationError(problems)
     step = extra.pop("step", 0.005)

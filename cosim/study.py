@@ -90,10 +90,13 @@ def evaluate(run, trajectory=False):
         if not roles:
             raise ConfigurationError([f"{run.scenario}: the scenario names no metric roles"])
         master = Master(system)
+        problems = metrics.check_roles(roles, master.columns())
+        if problems:
+            raise ConfigurationError([f"{run.scenario}: {problem}" for problem in problems])
         rows = []
         master.run(lambda t, values: rows.append((t, *values)))
         table = dict(zip(["time", *master.columns()], np.array(rows, dtype=float).T))
-        record.update(metrics.from_results(table, roles, system.step), status="ok")
+        record.update(metrics.from_results(table, roles, system.step * master.output_every), status="ok")
         if trajectory:
             record["trajectory"] = {name: column.tolist() for name, column in table.items()}
     except (ConfigurationError, StepFailure) as error:

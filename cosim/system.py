@@ -1,4 +1,5 @@
 """The description of a co-simulation system: plain data, read from a scenario or an SSP file."""
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
 
@@ -106,15 +107,43 @@ def read_document(path, what, parse, parse_error, format_name):
     and raises ``parse_error`` on malformed text, ``format_name`` is "TOML", "JSON", ...
     """
     try:
-        return parse(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigurationError([f"{what} {path} does not exist"]) from None
-    except parse_error as error:
+    except UnicodeDecodeError as error:
+        raise ConfigurationError([f"{path}: not UTF-8 text: {error}"]) from None
+    except OSError as error:  # a folder, no permission
+        raise ConfigurationError([f"{what} {path} cannot be read: {error.strerror or error}"]) from None
+    try:
+        return parse(text)
+    except RecursionError:
+        raise ConfigurationError([f"{path}: not valid {format_name}: nested too deeply"]) from None
+    except (parse_error, ValueError) as error:  # ValueError: e.g. an integer beyond Python's 4300 digits
         raise ConfigurationError([f"{path}: not valid {format_name}: {error}"]) from None
 
 
-def refuse_declarations(data, where):
-    """Refuse XML (bytes) with a document type declaration or entities: an external entity reads
-    files or URLs into the document, and entities can expand without bound."""
-    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
-        raise ConfigurationError([f"{where}: document type declarations and entities are refused"])
+
+class _Declared(Exception):
+    """A document type declaration met while parsing."""
+
+
+class _TreeWithoutDeclarations(ET.TreeBuilder):
+    def doctype(self, name, pubid, system):
+        raise _Declared()
+
+
+def parse_xml(data, where):
+    """The root element of an XML document (bytes), or a ConfigurationError naming ``where``.
+
+    A document type declaration is refused, in whatever encoding the document is written (the
+    parser reports it before any content): with it come entities, and an external one reads
+    files or URLs into the document, nested ones expand without bound.
+    """
+    parser = ET.XMLParser(target=_TreeWithoutDeclarations())
+    try:
+        parser.feed(data)
+        return parser.close()
+    except _Declared:
+        raise ConfigurationError([f"{where}: document type declarations and entities are refused"]) from None
+    except (ET.ParseError, LookupError, ValueError) as error:  # LookupError: an unknown encoding name
+        raise ConfigurationError([f"{where}: not well-formed XML: {error}"]) from None

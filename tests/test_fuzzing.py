@@ -1,0 +1,683 @@
+"""Fuzzing (hypothesis) of the three parsers that read outside input: map files
+(``cosim.mapping.from_data`` and ``load``), SSP files (``cosim.ssp.read``: the .ssd XML and the
+.ssp archive) and testbed datagrams (``testbed.protocol.decode``).
+
+Each must return a valid result or refuse with its own exception, whose message says where the
+problem is (``ConfigurationError`` naming the file, ``ProtocolError`` naming the field), whatever
+the input: never another exception, never a hang (each call is limited to a few seconds), never a
+file written outside the folder an archive is extracted to. The inputs are shaped like the real
+ones (JSON biased to the map keys, mutations of a valid SSD, of a valid archive and of valid
+datagrams), so that they reach the checks deep inside, which random bytes rarely do.
+``test_inputs_found_by_fuzzing_are_refused`` keeps the smallest failing inputs found so far.
+The example counts keep the whole file within about 20 s on two cores, shrinking included.
+"""
+import contextlib
+import copy
+import io
+import json
+import math
+import os
+import shutil
+import signal
+import struct
+import tempfile
+import warnings
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import astuple
+from pathlib import Path
+
+import pytest
+from hypothesis import Phase, given, settings
+from hypothesis import strategies as st
+
+from cosim import mapping, ssp
+from cosim.system import Component, ConfigurationError, Connection, Signal, System
+from testbed import protocol
+from testbed.protocol import COMMAND, STATE, Command, ProtocolError, State
+
+CALL_LIMIT = 5.0  # [s] that one parse may take before it counts as a hang
+# No time limit per example (files are written), no explain phase (it reruns a failure many
+# times over, for seconds); the database stays on, so that a failure found is tried first next time.
+FUZZ = settings(deadline=None, phases=[phase for phase in Phase if phase is not Phase.explain])
+
+
+class Hang(AssertionError):
+    pass
+
+
+@contextlib.contextmanager
+def time_limit(seconds=CALL_LIMIT):
+    """Fail with Hang when the block runs longer than ``seconds`` (main thread only)."""
+    def hang(signum, frame):
+        raise Hang(f"no answer within {seconds} s")
+    previous = signal.signal(signal.SIGALRM, hang)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def outcome(call, refusal):
+    """(result, None) or (None, the refusal); any other exception fails the test."""
+    with time_limit():
+        try:
+            return call(), None
+        except refusal as error:
+            return None, error
+
+
+def assert_names_where(error, where):
+    assert error.problems and str(error)
+    for problem in error.problems:
+        assert isinstance(problem, str) and where in problem, problem
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    return tmp_path_factory.mktemp("fuzzing")
+
+
+text = st.text(st.characters(exclude_categories=("Cs",)), max_size=12)  # encodable: no lone surrogates
+
+
+@st.composite
+def mutated_bytes(draw, data, max_edits=4):
+    """``data`` with a few random bit flips, byte overwrites, deletions, insertions or a truncation."""
+    data = bytearray(data)
+    for _ in range(draw(st.integers(0, max_edits))):
+        edit = draw(st.sampled_from(["flip", "overwrite", "delete", "insert", "truncate"]))
+        at = draw(st.integers(0, len(data)))
+        if edit == "insert":
+            data[at:at] = draw(st.binary(min_size=1, max_size=8))
+        elif edit == "truncate":
+            del data[at:]
+        elif at < len(data):
+            if edit == "flip":
+                data[at] ^= 1 << draw(st.integers(0, 7))
+            elif edit == "overwrite":
+                data[at] = draw(st.integers(0, 255))
+            else:
+                del data[at:at + draw(st.integers(1, 8))]
+    return bytes(data)
+
+
+# --- map files -------------------------------------------------------------------------------
+MAP_KEYS = ("ports", "parameters", "ignore", "name", "factor", "offset")
+OUR_NAMES = ("x", "x_dot", "theta", "theta_dot", "F_a", "M", "k_r", "x_dot0")
+EDGE_NUMBERS = (0, -0.0, 1, -1, 5e-324, -2.5e-320, 1e308, -1e308, 2 ** 53 + 1, 2 ** 63, 10 ** 308, 10 ** 309,
+                -(10 ** 400), math.nan, math.inf, -math.inf, True, False)
+edge_numbers = st.sampled_from(EDGE_NUMBERS)
+numbers = edge_numbers | st.integers() | st.floats()
+keys = st.sampled_from(MAP_KEYS + OUR_NAMES) | text
+scalars = st.none() | st.booleans() | numbers | text | st.sampled_from(MAP_KEYS + OUR_NAMES)
+json_values = st.recursive(scalars,
+                           lambda inner: st.lists(inner, max_size=4) | st.dictionaries(keys, inner, max_size=4),
+                           max_leaves=20)
+names = st.sampled_from(["trolley.position", "a"]) | text
+beyond_float = st.sampled_from([10 ** 309, -(10 ** 400)])  # integers JSON has and a float has not
+target_numbers = beyond_float | st.sampled_from([0, -0.0, 5e-324, 1e308, math.nan, -math.inf, True]) | numbers
+target_objects = (st.fixed_dictionaries({"name": names}, optional={"factor": target_numbers, "offset": target_numbers})
+                  | st.fixed_dictionaries({"name": names | json_values},
+                                          optional={"factor": json_values, "offset": json_values, "unit": json_values}))
+targets = target_objects | names | json_values
+our_names = st.sampled_from(OUR_NAMES) | text
+ignores = st.lists(our_names, max_size=3) | json_values
+tables = st.dictionaries(our_names, targets, max_size=3)
+maps = (st.fixed_dictionaries({"ports": tables, "parameters": tables}, optional={"ignore": ignores})  # perhaps valid
+        | st.fixed_dictionaries({}, optional={"ports": json_values, "parameters": json_values, "ignore": ignores,
+                                              "name": json_values})
+        | st.dictionaries(keys, json_values, max_size=4)
+        | json_values)
+
+
+def assert_valid_mapping(result, data):
+    assert isinstance(result, mapping.Mapping)
+    for key in ("ports", "parameters"):
+        table = getattr(result, key)
+        assert isinstance(table, dict) and set(table) == set(data.get(key, {}))
+        for ours, target in table.items():
+            assert isinstance(ours, str) and isinstance(target, mapping.Target)
+            assert isinstance(target.name, str) and target.name
+            assert isinstance(target.factor, float) and math.isfinite(target.factor) and target.factor != 0
+            assert isinstance(target.offset, float) and math.isfinite(target.offset)
+            theirs = data[key][ours]
+            assert target.name == (theirs if isinstance(theirs, str) else theirs["name"])
+    assert isinstance(result.ignore, frozenset) and all(isinstance(n, str) for n in result.ignore)
+
+
+@settings(FUZZ, max_examples=800)
+@given(maps)
+def test_any_json_map_is_read_or_refused_naming_the_map(data):
+    result, error = outcome(lambda: mapping.from_data(data, "fuzz-map.json"), ConfigurationError)
+    if error is None:
+        assert_valid_mapping(result, data)
+    else:
+        assert_names_where(error, "fuzz-map.json")
+
+
+map_text = (json_values | maps).map(json.dumps)  # json.dumps writes NaN, Infinity and big integers
+map_files = st.one_of(
+    st.binary(max_size=64),
+    text.map(str.encode),
+    map_text.map(str.encode),
+    map_text.flatmap(lambda t: mutated_bytes(t.encode())),
+    st.integers(1, 3000).map(lambda depth: ("[" * depth + "]" * depth).encode()),              # deep nesting
+    st.integers(1, 6000).map(lambda digits: b'{"ports": {"x": {"name": "a", "factor": %s}}}' % (b"9" * digits)),
+)
+
+
+@settings(FUZZ, max_examples=300)
+@given(map_files)
+def test_any_map_file_is_read_or_refused_naming_the_file(work, content):
+    path = work / "map.json"
+    path.write_bytes(content)
+    result, error = outcome(lambda: mapping.load(path), ConfigurationError)
+    if error is None:
+        assert_valid_mapping(result, json.loads(content.decode("utf-8")))
+    else:
+        assert_names_where(error, str(path))
+
+
+# --- SSP -------------------------------------------------------------------------------------
+# A system as `crane-cosim export-ssp` writes it (cosim.ssp.write), by hand so that no FMU is
+# needed: every element the reader looks at, a parameter of each typed kind, the annotation.
+SSD_TEXT = f"""<?xml version='1.0' encoding='UTF-8'?>
+<ssd:SystemStructureDescription xmlns:cosim="urn:gantry-crane-fmus:cosim" xmlns:ssc="{ssp.SSC}" xmlns:ssd="{ssp.SSD}" xmlns:ssv="{ssp.SSV}" version="1.0" name="e1" description="E1 by hand">
+  <ssd:System name="e1">
+    <ssd:Elements>
+      <ssd:Component name="plant" type="application/x-fmu-sharedlibrary" source="resources/CranePlant.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="F_a" kind="input"><ssc:Real unit="N" /></ssd:Connector>
+          <ssd:Connector name="x" kind="output"><ssc:Real unit="m" /></ssd:Connector>
+          <ssd:Connector name="theta" kind="output"><ssc:Real unit="rad" /></ssd:Connector>
+          <ssd:Connector name="M" kind="parameter"><ssc:Real unit="kg" /></ssd:Connector>
+        </ssd:Connectors>
+        <ssd:ParameterBindings>
+          <ssd:ParameterBinding>
+            <ssd:ParameterValues>
+              <ssv:ParameterSet version="1.0" name="plant">
+                <ssv:Parameters>
+                  <ssv:Parameter name="M"><ssv:Real value="6.5" /></ssv:Parameter>
+                  <ssv:Parameter name="theta0"><ssv:Real value="0.1" /></ssv:Parameter>
+                </ssv:Parameters>
+              </ssv:ParameterSet>
+            </ssd:ParameterValues>
+          </ssd:ParameterBinding>
+        </ssd:ParameterBindings>
+      </ssd:Component>
+      <ssd:Component name="controller" type="application/x-fmu-sharedlibrary" source="resources/CraneController.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="x" kind="input"><ssc:Real unit="m" /></ssd:Connector>
+          <ssd:Connector name="theta" kind="input"><ssc:Real unit="rad" /></ssd:Connector>
+          <ssd:Connector name="x_d" kind="input"><ssc:Real unit="m" /></ssd:Connector>
+          <ssd:Connector name="F_a" kind="output"><ssc:Real unit="N" /></ssd:Connector>
+          <ssd:Connector name="saturation" kind="parameter"><ssc:Integer /></ssd:Connector>
+          <ssd:Connector name="friction_compensation" kind="parameter"><ssc:Boolean /></ssd:Connector>
+        </ssd:Connectors>
+        <ssd:ParameterBindings>
+          <ssd:ParameterBinding>
+            <ssd:ParameterValues>
+              <ssv:ParameterSet version="1.0" name="controller">
+                <ssv:Parameters>
+                  <ssv:Parameter name="k_p"><ssv:Real value="2.0" /></ssv:Parameter>
+                  <ssv:Parameter name="saturation"><ssv:Integer value="1" /></ssv:Parameter>
+                  <ssv:Parameter name="friction_compensation"><ssv:Boolean value="true" /></ssv:Parameter>
+                  <ssv:Parameter name="host"><ssv:String value="127.0.0.1" /></ssv:Parameter>
+                </ssv:Parameters>
+              </ssv:ParameterSet>
+            </ssd:ParameterValues>
+          </ssd:ParameterBinding>
+        </ssd:ParameterBindings>
+      </ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="plant" startConnector="x" endElement="controller" endConnector="x" />
+      <ssd:Connection startElement="plant" startConnector="theta" endElement="controller" endConnector="theta" />
+      <ssd:Connection startElement="controller" startConnector="F_a" endElement="plant" endConnector="F_a" />
+    </ssd:Connections>
+  </ssd:System>
+  <ssd:Units>
+    <ssc:Unit name="N"><ssc:BaseUnit kg="1" m="1" s="-2" /></ssc:Unit>
+    <ssc:Unit name="m"><ssc:BaseUnit m="1" /></ssc:Unit>
+  </ssd:Units>
+  <ssd:DefaultExperiment startTime="0.0" stopTime="2.0" />
+  <ssd:Annotations>
+    <ssc:Annotation type="{ssp.ANNOTATION}">
+      <cosim:Settings>{{"metrics": {{"angle": "plant.theta", "force": "controller.F_a", "position": "plant.x", "target": "x_d"}}, "signals": {{"x_d": {{"kind": "constant", "targets": ["controller.x_d"], "value": 0.6}}}}, "step": 0.005}}</cosim:Settings>
+    </ssc:Annotation>
+  </ssd:Annotations>
+</ssd:SystemStructureDescription>
+"""
+SSD_BYTES = SSD_TEXT.encode()
+MINI_SSD = (f'<ssd:SystemStructureDescription xmlns:ssd="{ssp.SSD}" version="1.0" name="mini">'
+            '<ssd:System name="mini"/></ssd:SystemStructureDescription>').encode()  # for archives
+TAGS = [ssp._q(ssp.SSD, t) for t in ("SystemStructureDescription", "System", "Component", "Connection",
+                                      "DefaultExperiment", "ParameterBindings", "Annotations")] \
+    + [ssp._q(ssp.SSV, t) for t in ("Parameter", "Real", "Integer", "Enumeration", "Boolean", "String", "Float64")] \
+    + [ssp._q(ssp.SSC, "Annotation"), ssp.SETTINGS, "Component", "{urn:other}Real"]
+READ_TAGS = {"SystemStructureDescription", "System", "Component", "Parameter", "Real", "Integer", "Boolean", "String",
+             "Connection", "DefaultExperiment", "Annotation", "Settings"}
+ATTRIBUTES = ("name", "source", "type", "kind", "value", "stopTime", "startElement", "startConnector",
+              "endElement", "endConnector", "description", "version")
+attribute_values = st.sampled_from(["", "nan", "inf", "-0", "1e999", "9" * 5000, "1_0", " 2 ", "abc", "true", "1",
+                                    "../x", "/abs/path.fmu", "application/x-other", ssp.ANNOTATION]) | text
+settings_text = (json_values | st.fixed_dictionaries(
+    {}, optional={"signals": st.dictionaries(text, json_values | st.fixed_dictionaries(
+        {}, optional={"kind": json_values, "targets": json_values, "value": json_values}), max_size=2) | json_values,
+        "step": json_values, "metrics": json_values})).map(json.dumps) | text
+
+
+@st.composite
+def mutated_ssd(draw):
+    """The SSD above with a few elements or attributes removed, replaced or duplicated, its
+    JSON annotation replaced, written in some encoding, then perhaps damaged byte by byte."""
+    root = ET.fromstring(SSD_BYTES)
+    for _ in range(draw(st.integers(1, 4))):
+        elements = list(root.iter())
+        parents = {child: parent for parent in elements for child in parent}
+        read = [e for e in elements if e.tag.split("}")[-1] in READ_TAGS]  # the elements ssp.read looks at
+        element = draw(st.sampled_from(read) | st.sampled_from(elements))
+        edit = draw(st.sampled_from(["remove", "drop attribute", "set attribute", "text", "retag", "duplicate",
+                                     "settings"]))
+        if edit == "remove" and element in parents:
+            parents[element].remove(element)
+        elif edit == "drop attribute" and element.attrib:
+            del element.attrib[draw(st.sampled_from(sorted(element.attrib)))]
+        elif edit == "set attribute":
+            key = draw(st.sampled_from(sorted(element.attrib) or ["name"]) | st.sampled_from(ATTRIBUTES))
+            element.set(key, draw(attribute_values))
+        elif edit == "text":
+            element.text = draw(text | settings_text)
+        elif edit == "retag":
+            element.tag = draw(st.sampled_from(TAGS))
+        elif edit == "duplicate" and element in parents:
+            draw(st.sampled_from(elements)).append(copy.deepcopy(element))
+        elif edit == "settings":
+            for node in root.iter(ssp.SETTINGS):
+                node.text = draw(settings_text)
+    data = ET.tostring(root, encoding=draw(st.sampled_from(["UTF-8", "UTF-16", "ISO-8859-1", "US-ASCII"])),
+                       xml_declaration=True)
+    return draw(mutated_bytes(data)) if draw(st.integers(0, 3)) == 0 else data  # mostly well-formed
+
+
+def assert_valid_system(system):
+    """What ``ssp.read`` promises the master: the types of cosim.system, names where they are needed."""
+    assert isinstance(system, System) and isinstance(system.name, str) and system.name
+    assert isinstance(system.components, dict)
+    for name, component in system.components.items():
+        assert isinstance(component, Component) and isinstance(name, str) and name and component.name == name
+        assert isinstance(component.source, str) and component.source
+        for parameter, value in component.parameters.items():
+            assert isinstance(parameter, str) and parameter, f"component {name}: a parameter named {parameter!r}"
+            assert isinstance(value, (bool, int, float, str)), (parameter, value)
+    for connection in system.connections:
+        assert isinstance(connection, Connection) and all(isinstance(e, str) and e for e in astuple(connection))
+    for s in system.signals:
+        assert isinstance(s, Signal) and isinstance(s.name, str) and isinstance(s.spec, dict)
+        assert isinstance(s.targets, list) and all(isinstance(t, str) for t in s.targets), \
+            f"signal {s.name!r}: targets {s.targets!r}"
+    assert isinstance(system.stop_time, float)
+    assert isinstance(system.description, str) and isinstance(system.annotations, dict)
+
+
+def test_the_hand_written_ssd_reads_back_whole(work):
+    path = work / "e1.ssd"
+    path.write_bytes(SSD_BYTES)
+    system = ssp.read(path)
+    assert_valid_system(system)
+    assert system.components["plant"].parameters == {"M": 6.5, "theta0": 0.1}
+    assert system.components["controller"].parameters == {"k_p": 2.0, "saturation": 1, "friction_compensation": True,
+                                                           "host": "127.0.0.1"}
+    assert system.components["plant"].source == str((work / "resources" / "CranePlant.fmu").resolve())
+    assert [str(c) for c in system.connections] == ["plant.x -> controller.x", "plant.theta -> controller.theta",
+                                                    "controller.F_a -> plant.F_a"]
+    assert system.signals == [Signal("x_d", "constant", {"value": 0.6}, ["controller.x_d"])]
+    assert (system.stop_time, system.step, system.description) == (2.0, 0.005, "E1 by hand")
+    assert system.annotations["metrics"]["angle"] == "plant.theta"
+
+
+@settings(FUZZ, max_examples=600)
+@given(mutated_ssd())
+def test_a_damaged_ssd_is_read_or_refused_naming_the_file(work, content):
+    path = work / "fuzz.ssd"
+    path.write_bytes(content)
+    system, error = outcome(lambda: ssp.read(path), ConfigurationError)
+    if error is None:
+        assert_valid_system(system)
+    else:
+        assert_names_where(error, str(path))
+
+
+DOCTYPES = ('<!DOCTYPE ssd:SystemStructureDescription>',
+            '<!DOCTYPE ssd:SystemStructureDescription [<!ENTITY e "expanded">]>',
+            '<!DOCTYPE ssd:SystemStructureDescription [<!ENTITY e SYSTEM "file:///etc/hostname">]>',
+            '<!DOCTYPE ssd:SystemStructureDescription [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;">]>')
+
+
+ENCODINGS = {"UTF-8": "utf-8", "UTF-16": "utf-16", "UTF-16 little-endian, no BOM": "utf-16-le",
+             "UTF-16 big-endian, no BOM": "utf-16-be", "UTF-32": "utf-32", "ISO-8859-1": "latin-1"}
+
+
+@settings(FUZZ, max_examples=60)
+@given(st.sampled_from(DOCTYPES), st.sampled_from(sorted(ENCODINGS)), st.booleans(), st.booleans())
+def test_a_document_type_declaration_is_refused_in_any_encoding(work, doctype, encoding, declared, use_entity):
+    body = SSD_TEXT.split("?>", 1)[1]
+    if use_entity and "ENTITY" in doctype:
+        entity = doctype.rsplit("<!ENTITY ", 1)[1].split()[0]
+        body = body.replace('description="E1 by hand"', f'description="&{entity};"', 1)
+    declaration = f"<?xml version='1.0' encoding='{encoding.split()[0].rstrip(',')}'?>" if declared else ""
+    path = work / "doctype.ssd"
+    path.write_bytes((declaration + doctype + body).encode(ENCODINGS[encoding]))
+    system, error = outcome(lambda: ssp.read(path), ConfigurationError)
+    assert error is not None, f"read a {encoding} document with {doctype}: description {system.description!r}"
+    assert_names_where(error, str(path))
+
+
+@contextlib.contextmanager
+def extraction_sandbox(work):
+    """Archives extract under sandbox/d1/.../d8/scratch; yields a function that asserts that
+    nothing was written in the sandbox outside scratch/ssp_* folders and empties them."""
+    sandbox = work / "sandbox"
+    scratch_dir = sandbox.joinpath(*(f"d{k}" for k in range(1, 9)), "scratch")
+    scratch_dir.mkdir(parents=True, exist_ok=True)
+    inputs = sandbox / "inputs"
+    inputs.mkdir(exist_ok=True)
+
+    def check():
+        for folder, dirs, files in os.walk(sandbox):
+            here = Path(folder)
+            if here == inputs:
+                assert not dirs and set(files) <= {"fuzz.ssp", "damaged.ssp"}, (dirs, files)
+                continue
+            if here == scratch_dir:
+                assert not files and all(d.startswith("ssp_") for d in dirs), (files, dirs)
+                dirs[:] = []
+                continue
+            assert not files, f"written outside the extraction folder: {[str(here / f) for f in files]}"
+            assert all(here / d in scratch_dir.parents or here / d in (scratch_dir, inputs) for d in dirs), \
+                f"created outside the extraction folder: {dirs} in {here}"
+        for child in scratch_dir.iterdir():
+            shutil.rmtree(child)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tempfile, "tempdir", str(scratch_dir))  # where cosim.scratch.folder makes its folders
+        yield inputs, check
+
+
+def write_archive(path, members, compression=zipfile.ZIP_DEFLATED):
+    with warnings.catch_warnings(), zipfile.ZipFile(path, "w", compression) as archive:
+        warnings.simplefilter("ignore")  # duplicate names are part of the fuzzing
+        for name, data in members:
+            archive.writestr(name, data)
+
+
+MEMBER_NAMES = ("SystemStructure.ssd", "resources/CranePlant.fmu", "../x", "../../../../escaped", "a/../../x",
+                "/abs/escaped", "\\escaped", "..\\..\\escaped", "C:escaped", "C:/escaped", ".", "./", "a/", "a",
+                "a/b", "a/b/", "SystemStructure.ssd/", "SystemStructure.ssd/x", "./SystemStructure.ssd",
+                "SystemStructure.SSD", "resources/", "résumé/ünïcødé.txt", "日本/語", "x" * 300, "y/" * 200)
+part_names = st.sampled_from(["..", ".", "a", "resources", "SystemStructure.ssd", "b\\c", "C:", "é"])
+member_names = (st.sampled_from(MEMBER_NAMES)
+                | st.lists(part_names, min_size=1, max_size=7).map("/".join)
+                | st.text(st.characters(exclude_categories=("Cs",), exclude_characters="\x00"),
+                          min_size=1, max_size=20))
+
+
+@settings(FUZZ, max_examples=400)
+@given(data=st.data())
+def test_an_archive_with_any_members_is_read_or_refused_and_writes_only_its_folder(work, data):
+    with extraction_sandbox(work) as (inputs, check):
+        absolute = st.sampled_from([str(inputs.parent / "escaped"), str(inputs.parent / "d1" / "escaped")])
+        members = data.draw(st.lists(st.tuples(member_names | absolute, st.binary(max_size=16) | st.just(MINI_SSD)),
+                                     max_size=5), label="members")
+        if data.draw(st.booleans(), label="with SystemStructure.ssd"):
+            members.insert(data.draw(st.integers(0, len(members))), ("SystemStructure.ssd", MINI_SSD))
+        path = inputs / "fuzz.ssp"
+        write_archive(path, members, data.draw(st.sampled_from([zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED])))
+        system, error = outcome(lambda: ssp.read(path), ConfigurationError)
+        check()
+    if error is None:
+        assert_valid_system(system)
+    else:
+        assert_names_where(error, str(path))
+
+
+def _archive_bytes(compression):
+    buffer = io.BytesIO()
+    write_archive(buffer, [("SystemStructure.ssd", MINI_SSD), ("resources/CranePlant.fmu", b"plant " * 8),
+                           ("resources/CraneController.fmu", b"controller " * 8)], compression)
+    return buffer.getvalue()
+
+
+ARCHIVES = [_archive_bytes(zipfile.ZIP_STORED), _archive_bytes(zipfile.ZIP_DEFLATED)]
+
+
+@st.composite
+def damaged_archives(draw):
+    data = bytearray(draw(st.sampled_from(ARCHIVES)))
+    if draw(st.booleans()):  # flags of a central directory entry: UTF-8 names (bit 11), encryption (bit 0)
+        entry = draw(st.sampled_from([i for i in range(len(data)) if data[i:i + 4] == b"PK\x01\x02"]))
+        data[entry + 8:entry + 10] = struct.pack("<H", draw(st.sampled_from([0x800, 0x1, 0x801, 0x8, 0xffff])))
+    return draw(mutated_bytes(bytes(data), max_edits=3))
+
+
+@settings(FUZZ, max_examples=400)
+@given(damaged_archives())
+def test_a_damaged_archive_is_read_or_refused_and_writes_only_its_folder(work, content):
+    with extraction_sandbox(work) as (inputs, check):
+        path = inputs / "damaged.ssp"
+        path.write_bytes(content)
+        system, error = outcome(lambda: ssp.read(path), ConfigurationError)
+        check()
+    if error is None:
+        assert_valid_system(system)
+    else:
+        assert_names_where(error, str(path))
+
+
+# --- what fuzzing found ----------------------------------------------------------------------
+# The smallest inputs of each kind of failure found by the tests above, kept so that each stays
+# visible (and checked) whatever hypothesis draws: every one is malformed and must be refused with
+# a ConfigurationError that names the file.
+def _ssd(old, new):
+    return SSD_TEXT.replace(old, new, 1).encode()
+
+
+def _annotation(json_text):
+    start, end = SSD_TEXT.index("<cosim:Settings>") + len("<cosim:Settings>"), SSD_TEXT.index("</cosim:Settings>")
+    return (SSD_TEXT[:start] + json_text + SSD_TEXT[end:]).encode()
+
+
+def _utf16_with(doctype, description="E1 by hand"):
+    body = SSD_TEXT.split("?>", 1)[1].replace('description="E1 by hand"', f'description="{description}"', 1)
+    return ("<?xml version='1.0' encoding='UTF-16'?>" + doctype + body).encode("utf-16")
+
+
+def _archive(members, compression=zipfile.ZIP_STORED, edit=None):
+    """An archive's bytes; ``edit(data, at)`` changes them, ``at`` the first central directory entry."""
+    buffer = io.BytesIO()
+    write_archive(buffer, members, compression)
+    data = bytearray(buffer.getvalue())
+    if edit:
+        edit(data, data.index(b"PK\x01\x02"))
+    return bytes(data)
+
+
+def _flags(value, name_byte=None):
+    def edit(data, at):
+        data[at + 8:at + 10] = struct.pack("<H", value)
+        if name_byte is not None:
+            data[at + 46] = name_byte
+    return edit
+
+
+def _first_data_byte(data, at):  # the stored member's first byte, 30 + name length after its local header
+    data[30 + len("SystemStructure.ssd")] ^= 0xff
+
+
+def _deflate_garbage(data, at):
+    data[30 + len("SystemStructure.ssd"):30 + len("SystemStructure.ssd") + 4] = b"\xff\xff\xff\xff"
+
+
+MINI = ("SystemStructure.ssd", MINI_SSD)
+FOUND = [
+    # cosim.mapping.from_data, cosim.mapping.load (cosim.system.read_document)
+    pytest.param("from_data", {"ports": {"x": {"name": "a", "factor": 10 ** 309}}},
+                 id="map-integer-factor-beyond-float"),
+    pytest.param("map", b"\x80", id="map-file-not-utf-8"),
+    pytest.param("map", b"[" * 100000, id="map-file-nested-too-deep"),
+    pytest.param("map", b'{"ports": {"x": {"name": "a", "factor": 1%s}}}' % (b"0" * 4300),
+                 id="map-file-4301-digit-integer"),
+    pytest.param("map", None, id="map-file-is-a-folder"),
+    # cosim.ssp.read of an .ssd
+    pytest.param("ssd", _utf16_with("<!DOCTYPE ssd:SystemStructureDescription>"), id="ssd-utf-16-doctype"),
+    pytest.param("ssd", _utf16_with('<!DOCTYPE ssd:SystemStructureDescription [<!ENTITY e "expanded">]>', "&e;"),
+                 id="ssd-utf-16-entity"),
+    pytest.param("ssd", _ssd("encoding='UTF-8'", "encoding='TTF-8'"), id="ssd-unknown-encoding"),
+    pytest.param("ssd", _ssd('stopTime="2.0"', 'stopTime="abc"'), id="ssd-stop-time-not-a-number"),
+    pytest.param("ssd", _annotation("[]"), id="ssd-annotation-a-list"),
+    pytest.param("ssd", _annotation("null"), id="ssd-annotation-null"),
+    pytest.param("ssd", _annotation('{"signals": []}'), id="ssd-signals-a-list"),
+    pytest.param("ssd", _annotation('{"signals": {"x_d": 1}}'), id="ssd-signal-a-number"),
+    pytest.param("ssd", _annotation('{"signals": {"x_d": {"targets": 1}}}'), id="ssd-signal-targets-a-number"),
+    pytest.param("ssd", _annotation('{"signals": {"x_d": {"targets": [1]}}}'), id="ssd-signal-target-not-a-name"),
+    pytest.param("ssd", _annotation("[" * 100000), id="ssd-annotation-nested-too-deep"),
+    pytest.param("ssd", _annotation('{"step": 1' + "0" * 4300 + "}"), id="ssd-annotation-4301-digit-integer"),
+    pytest.param("ssd", _ssd('<ssv:Parameter name="M">', "<ssv:Parameter>"), id="ssd-parameter-without-name"),
+    # cosim.ssp.read of an .ssp
+    pytest.param("ssp", _archive([MINI, (".", b"")]), id="ssp-member-named-dot"),
+    pytest.param("ssp", _archive([MINI, ("a", b""), ("a/b", b"")]), id="ssp-member-file-and-folder"),
+    pytest.param("ssp", _archive([("SystemStructure.ssd/", b""), MINI]), id="ssp-ssd-also-a-folder"),
+    pytest.param("ssp", _archive([MINI, ("x" * 300, b"")]), id="ssp-member-name-too-long"),
+    pytest.param("ssp", _archive([MINI], edit=_first_data_byte), id="ssp-member-crc-wrong"),
+    pytest.param("ssp", _archive([MINI], zipfile.ZIP_DEFLATED, _deflate_garbage), id="ssp-member-not-deflate"),
+    pytest.param("ssp", _archive([MINI], edit=_flags(0x1)), id="ssp-member-encrypted"),
+    pytest.param("ssp", _archive([MINI], edit=_flags(0x20)), id="ssp-member-patched-data"),
+    pytest.param("ssp", _archive([MINI], edit=_flags(0x800, 0xff)), id="ssp-member-name-not-utf-8"),
+]
+
+
+@pytest.mark.parametrize("reader, content", FOUND)
+def test_inputs_found_by_fuzzing_are_refused(work, reader, content):
+    folder = work / "found"
+    folder.mkdir(exist_ok=True)
+    if reader == "from_data":
+        where, read = "found.json", lambda: mapping.from_data(content, "found.json")
+    else:
+        path = folder / {"map": "map.json", "ssd": "found.ssd", "ssp": "found.ssp"}[reader]
+        shutil.rmtree(path, ignore_errors=True)
+        path.unlink(missing_ok=True)
+        if content is None:
+            path.mkdir()
+        else:
+            path.write_bytes(content)
+        where, read = str(path), (lambda: mapping.load(path)) if reader == "map" else (lambda: ssp.read(path))
+    with extraction_sandbox(work) as (inputs, check):
+        result, error = outcome(read, ConfigurationError)
+        check()
+    assert error is not None, f"not refused: {result!r}"[:500]
+    assert_names_where(error, where)
+
+
+# --- testbed datagrams -----------------------------------------------------------------------
+MAGIC = 0x59525243  # the layout of docs/testbed-protocol.md, written here independently of protocol.py
+SIZES = {COMMAND: 28, STATE: 60}
+u16, u32 = st.integers(0, 2 ** 16 - 1), st.integers(0, 2 ** 32 - 1)
+edge_finite = st.sampled_from([-0.0, 0.0, 5e-324, -5e-324, 2.2250738585072009e-308, 2.225073858507201e-308,
+                               -1.7976931348623157e308, 1.7976931348623157e308])  # subnormals, the extremes
+finite = st.floats(allow_nan=False, allow_infinity=False) | edge_finite
+any_float = finite | st.sampled_from([math.nan, -math.nan, math.inf, -math.inf]) | st.floats()
+unknown_flags = st.sampled_from([1 << k for k in range(4, 32)]) | st.integers(16, 2 ** 32 - 1)
+FIELDS = ("magic", "version", "type", "values", "flags", "reserved")
+
+
+def what_the_bytes_say(data, expected):
+    """(the message's fields, None) for a datagram the documentation accepts, else (None, the reason)."""
+    if len(data) != SIZES[expected]:
+        return None, "size"
+    magic, version, kind, sequence = struct.unpack_from("<IHHI", data)
+    if magic != MAGIC:
+        return None, "magic"
+    if version != 1:
+        return None, "version"
+    if kind != expected:
+        return None, "message type"
+    values = struct.unpack_from("<2d" if expected == COMMAND else "<5d", data, 12)
+    if not all(map(math.isfinite, values)):
+        return None, "non-finite"
+    if expected == COMMAND:
+        return (sequence, *values), None
+    flags, = struct.unpack_from("<I", data, 52)
+    if flags & ~0b1111:
+        return None, "unknown flags"
+    return (sequence, *values, flags), None
+
+
+def same(a, b):
+    """Field by field, floats bit for bit (-0.0, subnormals)."""
+    pack = lambda v: struct.pack("<d", v) if isinstance(v, float) else v  # noqa: E731
+    return len(a) == len(b) and all(type(x) is type(y) and pack(x) == pack(y) for x, y in zip(a, b))
+
+
+def assert_decoded_as_the_bytes_say(data, expected):
+    fields, reason = what_the_bytes_say(data, expected)
+    message, error = outcome(lambda: protocol.decode(data, expected), ProtocolError)
+    if error is not None:
+        assert fields is None, f"refused a valid datagram: {error}"
+        assert reason in str(error), f"refused for {error}; the reason is its {reason}"
+        return
+    assert fields is not None, f"decoded {message} from a datagram with a bad {reason}"
+    assert type(message) is (Command if expected == COMMAND else State)
+    assert same(astuple(message), fields), (message, fields)
+    encoded = (protocol.encode_command if expected == COMMAND else protocol.encode_state)(message)
+    # bytes 56..59 of a STATE are "reserved, zero"; decode ignores them, so they do not come back
+    assert encoded == (data if expected == COMMAND else data[:56] + bytes(4))
+
+
+@st.composite
+def datagrams(draw):
+    """(datagram, expected type) from random header fields, floats and flags: a valid message
+    with none, one or a few of its fields given any value."""
+    kind = draw(st.sampled_from([COMMAND, STATE]))
+    wild = draw(st.sets(st.sampled_from(FIELDS), max_size=3))
+    header = (draw(u32) if "magic" in wild else MAGIC, draw(u16) if "version" in wild else 1,
+              draw(u16) if "type" in wild else kind, draw(u32))
+    values = [draw(any_float if "values" in wild else finite) for _ in range(2 if kind == COMMAND else 5)]
+    if kind == COMMAND:
+        data = struct.pack("<IHHIdd", *header, *values)
+    else:
+        flags = draw(unknown_flags | u32) if "flags" in wild else draw(st.integers(0, 15))
+        data = struct.pack("<IHHIdddddI", *header, *values, flags)
+        data += draw(st.binary(min_size=4, max_size=4)) if "reserved" in wild else bytes(4)
+    expected = draw(st.sampled_from([kind, kind, kind, COMMAND + STATE - kind]))  # mostly the type sent
+    return data, expected
+
+
+@settings(FUZZ, max_examples=600)
+@given(datagrams())
+def test_a_datagram_of_any_fields_decodes_to_those_fields_or_is_refused_with_the_reason(datagram):
+    assert_decoded_as_the_bytes_say(*datagram)
+
+
+@st.composite
+def damaged_datagrams(draw):
+    """(datagram, expected type): a valid COMMAND or STATE with bits flipped, bytes overwritten,
+    cut or added."""
+    if draw(st.booleans()):
+        kind, data = COMMAND, protocol.encode_command(draw(st.builds(Command, u32, finite, finite)))
+    else:
+        kind, data = STATE, protocol.encode_state(draw(st.builds(State, u32, finite, finite, finite, finite, finite,
+                                                                 st.integers(0, 15))))
+    return draw(mutated_bytes(data, max_edits=3)), draw(st.sampled_from([kind, kind, kind, COMMAND + STATE - kind]))
+
+
+@settings(FUZZ, max_examples=600)
+@given(damaged_datagrams())
+def test_a_damaged_valid_datagram_decodes_to_what_its_bytes_say_or_is_refused_with_the_reason(datagram):
+    assert_decoded_as_the_bytes_say(*datagram)
+
+
+# The emulator's receive path (testbed.emulator.Emulator._handle) and the bridge's
+# (fmu_testbed.crane_testbed.CraneTestbed._exchange) cannot be called without a socket, so they
+# are not fuzzed here; tests/test_emulator.py sends random bytes through the emulator's handler.
