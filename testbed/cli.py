@@ -44,12 +44,13 @@ def main(argv=None):
     parser.add_argument("--noise-theta", type=float, default=0.0, help="swing sensor noise, standard deviation [deg]")
     parser.add_argument("--rates", action="store_true", help="also measure and send the rates")
     parser.add_argument("--watchdog", type=float, default=0.05, help="drive watchdog [s]")
+    parser.add_argument("--force-limit", type=float, default=1000.0, help="the most force the drive delivers [N]")
     parser.add_argument("--drop", type=float, default=0.0, help="fault: fraction of answers to drop")
     parser.add_argument("--delay", type=float, default=0.0, help="fault: delay of each answer [s]")
     parser.add_argument("--silent-after", type=int, help="fault: stop answering after this many commands")
     parser.add_argument("--seed", type=int, default=1, help="seed of noise and dropped answers")
     args = parser.parse_args(argv)
-    for name in ("x_resolution", "theta_resolution", "watchdog"):
+    for name in ("x_resolution", "theta_resolution", "watchdog", "force_limit"):
         if not getattr(args, name) > 0:
             parser.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
     for name in ("noise_x", "noise_theta", "delay", "silent_after"):
@@ -68,7 +69,7 @@ def main(argv=None):
         peer = (host, int(port))
     logging.basicConfig(level=logging.INFO, format="crane-testbed: %(message)s")
     settings = Settings(_plant(args.set), args.x_resolution, math.radians(args.theta_resolution), args.noise_x,
-                        math.radians(args.noise_theta), args.rates, args.clock, args.watchdog)
+                        math.radians(args.noise_theta), args.rates, args.clock, args.watchdog, args.force_limit)
     try:
         emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port,
                             peer)

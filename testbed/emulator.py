@@ -10,8 +10,11 @@ Two clocks:
 - **realtime**: the crane is integrated at 1 kHz on the wall clock with the latest force, as
   hardware is; a COMMAND is answered at once with the latest state (so the bridge's outputs
   after a step are the state at the step's start plus the round trip). From the first valid
-  command on, a silence of ``watchdog`` seconds sets the force to zero and raises WATCHDOG. With no valid command for
-  ``watchdog`` seconds the force is set to zero and the WATCHDOG flag raised until the next one.
+  command on, a silence of ``watchdog`` seconds sets the force to zero and raises WATCHDOG until
+  the next valid command.
+
+The drive, as a real one, delivers at most ``force_limit`` newtons: a command beyond it is
+clipped (and counted), so that no command can make the crane's integration fail.
 """
 import gc
 import logging
@@ -55,6 +58,7 @@ class Settings:
     rates: bool = False                      # whether it measures (and sends) the rates
     clock: str = "lockstep"
     watchdog: float = 0.05                   # [s]
+    force_limit: float = 1000.0              # [N], the most the drive delivers
     rel_tol: float = 1e-10
 
 
@@ -82,7 +86,7 @@ class Emulator:
         self.armed = False  # the watchdog watches from the first valid command on
         self.answers = {}  # lockstep: sequence -> the STATE sent, for retries
         self.counters = {"answered": 0, "invalid": 0, "foreign": 0, "repeated": 0, "dropped_by_fault": 0,
-                         "watchdog_trips": 0}
+                         "watchdog_trips": 0, "clipped": 0}
         self._stop = threading.Event()
         self._lock = threading.Lock()
 
@@ -115,6 +119,17 @@ class Emulator:
             time.sleep(self.faults.delay)
         self.socket.sendto(protocol.encode_state(state), address)
 
+    def _drive(self, command):
+        """The force the drive delivers for a command [N]."""
+        limit = self.settings.force_limit
+        if abs(command.F_a) <= limit:
+            return command.F_a
+        self.counters["clipped"] += 1
+        if self.counters["clipped"] == 1:
+            log.warning("command %d asks for F_a = %g N; the drive delivers at most %g N (counted as clipped)",
+                        command.sequence, command.F_a, limit)
+        return math.copysign(limit, command.F_a)
+
     def _handle(self, data, address):
         if self.peer is not None and address != self.peer:
             self.counters["foreign"] += 1
@@ -134,13 +149,13 @@ class Emulator:
                     self.counters["repeated"] += 1
                     answer = self.answers[command.sequence]
                 else:
-                    self.force = command.F_a
+                    self.force = self._drive(command)
                     if command.time > self.time:
                         self._advance(command.time - self.time, self.force)
                     answer = self._measure(command.sequence)
                     self.answers = {command.sequence: answer}
             else:
-                self.force = command.F_a
+                self.force = self._drive(command)
                 answer = self._measure(command.sequence)  # still flags the trip, once
             if tripped:
                 log.info("command %d after the watchdog trip: drive enabled again", command.sequence)

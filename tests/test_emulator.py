@@ -62,6 +62,16 @@ def test_a_retried_command_gets_the_same_answer_without_advancing(serve):
     assert first == again and emulator.counters["repeated"] == 1
 
 
+def test_a_force_beyond_the_drive_is_clipped_not_a_crash(serve):
+    """A valid command of 1e300 N once stopped the emulator (its integration failed)."""
+    emulator, client = serve(settings=Settings(x_resolution=1e-12, theta_resolution=1e-12, force_limit=50.0))
+    clipped = _ask(client, emulator, 1, 0.005, 1e300)
+    assert emulator.counters["clipped"] == 1
+    other, reference = serve(settings=Settings(x_resolution=1e-12, theta_resolution=1e-12))
+    assert _ask(reference, other, 1, 0.005, 50.0).x == pytest.approx(clipped.x, rel=1e-9)  # the limit acted
+    assert math.isfinite(_ask(client, emulator, 2, 0.01, -1e300).x)  # and it still answers
+
+
 def test_malformed_datagrams_are_dropped_and_counted(serve):
     emulator, client = serve()
     for junk in (b"", b"x" * 28, protocol.encode_command(protocol.Command(1, 0.0, 1.0))[:-1],
