@@ -39,7 +39,7 @@ def run_plot(results, roles, system, path):
     if roles:
         overlay([(system.name, results)], roles, system.description or system.name, path)
         return
-    names = [n for n in results.dtype.names if n != "time"]
+    names = [n for n in results if n != "time"]
     figure, axis = plt.subplots(figsize=(8, 4))
     for name in names:
         axis.plot(results["time"], results[name], label=name)

@@ -1,6 +1,8 @@
 """Results streamed to CSV while a run goes: every row is on disk once it is computed."""
 import csv
 
+import numpy as np
+
 
 class CsvRecorder:
     """Writes ``time`` and the given columns; use as ``recorder(time, values)``.
@@ -30,3 +32,15 @@ class CsvRecorder:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def read(path):
+    """The columns of a results.csv as {name: array}.
+
+    numpy's loadtxt rather than genfromtxt: on the 720,001 rows of a one-hour run genfromtxt
+    peaks near 1 GB of memory, loadtxt at the size of the table.
+    """
+    with open(path, newline="") as file:
+        names = next(csv.reader(file))
+    table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return dict(zip(names, table.T))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import plots, project_fmus, runner, scenario
+from . import plots, project_fmus, recording, runner, scenario
 
 REPORT_DATA = Path(__file__).resolve().parent / "report.toml"
 COLUMNS = (("x_f", "x_f [m]", "{:.4f}"), ("theta_max_deg", "θ_max [deg]", "{:.2f}"),
@@ -108,7 +108,7 @@ def report(out_dir, log=print):
         system = scenario.load(name, lambda source: project_fmus.resolve(source, log=log))
         run_dir = out_dir / "runs" / name
         measured[name] = runner.run(system, run_dir, base_dir=scenario.SCENARIOS, command=["crane-cosim", "report"])
-        results[name] = np.genfromtxt(run_dir / "results.csv", delimiter=",", names=True, deletechars="")
+        results[name] = recording.read(run_dir / "results.csv")
         systems[name] = system
         m = measured[name]
         log(f"[{number:2}/{len(names)}] {name:17} x_f {m['x_f']:.4f} m  θ_max {m['theta_max_deg']:5.2f} deg  "

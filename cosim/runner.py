@@ -6,9 +6,7 @@ import platform
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from . import metrics, plots
+from . import metrics, plots, recording
 from .master import Master, StepFailure
 from .recording import CsvRecorder
 from .system import ConfigurationError
@@ -64,7 +62,7 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
         except OSError as error:  # e.g. the disk filled up while results.csv grew
             raise RunFailed(f"{system.name}: the run stopped: {error}\nthe {recorder.rows} rows before it are in "
                             f"{results_path}") from None
-    results = np.genfromtxt(results_path, delimiter=",", names=True, deletechars="", dtype=float)
+    results = recording.read(results_path)
     # with a coarser output the metrics are those of the recorded rows (F_a held over each interval)
     summary = metrics.from_results(results, roles, system.step * master.output_every) if roles else None
     if real_time:
