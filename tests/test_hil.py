@@ -10,6 +10,7 @@ import pytest
 from cosim import project_fmus, runner, scenario
 from cosim.runner import RunFailed
 from cosim_helpers import results
+from fmi_instance import OK, Instance
 from testbed import protocol
 from testbed.emulator import Emulator, Faults
 
@@ -86,3 +87,27 @@ def test_the_bridge_discards_malformed_and_stale_datagrams(tmp_path):
     assert run["plant.discarded"][-1] >= 4 * 400  # every junk and stale datagram, counted
     assert run["plant.x"].max() < 1.0  # and none of them was taken for a state (the stale ones say 9 m)
     assert metrics["x_f"] > 0.1
+
+
+def _wait_for_zero_force(server):
+    deadline = time.monotonic() + 2.0
+    while server.force != 0.0 and time.monotonic() < deadline:
+        time.sleep(0.001)
+    return server.force
+
+
+@pytest.mark.parametrize("ending", ["reset", "freeInstance"])
+def test_a_bridge_dropped_without_terminate_leaves_the_drive_at_zero_force(emulator, fmus, ending):
+    """pythonfmu releases the instance on fmi2Reset or fmi2FreeInstance without fmi2Terminate;
+    the drive must not keep the last force (a failed run frees its FMUs that way)."""
+    server = emulator()
+    bridge = Instance(fmus["CraneTestbed"])
+    bridge.initialize(port=server.address[1])
+    for k in range(5):
+        assert bridge.set(F_a=7.5) == OK
+        assert bridge.call("doStep", k * 0.005, 0.005)[0] == OK
+    assert server.force == 7.5
+    bridge.call(ending)
+    assert _wait_for_zero_force(server) == 0.0
+    if ending == "reset":
+        bridge.slave.freeInstance()

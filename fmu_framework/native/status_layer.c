@@ -341,12 +341,24 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return l;
 }
 
+/* pythonfmu drops its Python instance on fmi2Reset and fmi2FreeInstance without calling the
+   model's terminate, and the garbage collector frees it some time later. A model that holds an
+   outside resource (the testbed bridge: a drive under force) releases it in terminate, so an
+   instance that initialized and was not terminated is terminated first. */
+static void endRun(Layer *l) {
+    if (l->state & (INITIALIZATION | STEP_COMPLETE | STEP_FAILED)) {
+        settle(l, "fmi2Terminate", api.Terminate(l->inner));
+        if (l->state != FATAL) l->state = TERMINATED;
+    }
+}
+
 void fmi2FreeInstance(fmi2Component c) {
     Layer *l = (Layer *)c;
     if (!l) return;
     /* After an exception pythonfmu 0.7 has released its Python objects without forgetting them,
        and its fmi2FreeInstance would release them again (the heap is corrupted, the host crashes
        later). Its small C++ instance is left allocated instead. */
+    endRun(l);
     if (l->state != FATAL) api.FreeInstance(l->inner);
     freeCategories(l);
     free(l->instanceName);
@@ -419,6 +431,8 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     BEGIN(Reset, LIVE)
+    endRun(l);
+    if (l->state == FATAL) return fmi2Fatal;
     fmi2Status status = move(l, "fmi2Reset", api.Reset(l->inner), INSTANTIATED);
     if (l->state == INSTANTIATED) l->startTime = 0.0;
     return status;
