@@ -110,6 +110,13 @@ class StudyStopped(RuntimeError):
     """A study stopped before its end; the message says why and how to resume."""
 
 
+#: runs a local worker process makes before fresh processes take over. pythonfmu 0.7 leaks about
+#: 1.5 KiB at every instantiation (its class search keeps a list and strings), 3 KiB per run
+#: (bench/endurance.py); a worker's growth stays below 6 MiB, and starting fresh workers costs
+#: about 0.65 s here, 0.15 % of the 440 s that 2000 E1 runs take.
+RUNS_PER_WORKER = 2000
+
+
 class Pool:
     """Where runs execute: ``workers`` local processes, or a Dask cluster.
 
@@ -144,8 +151,11 @@ class Pool:
                 except OSError as error:
                     raise ConfigurationError([f"--dask {dask}: no Dask scheduler answers there ({error})"]) from None
         else:
-            # spawn: a fork of a process that has loaded an FMU would share its interpreter state
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+            self._pool = self._processes()
+
+    def _processes(self):
+        # spawn: a fork of a process that has loaded an FMU would share its interpreter state
+        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
 
     def map_unordered(self, function, items):
         """Yield (item, function(item)) as each completes."""
@@ -155,9 +165,16 @@ class Pool:
             for future in dask_completed(futures):
                 yield futures[future], future.result()
         else:
-            futures = {self._pool.submit(function, item): item for item in items}
-            for future in as_completed(futures):
-                yield futures[future], future.result()
+            # in batches of RUNS_PER_WORKER runs per worker, each on fresh processes (Python
+            # 3.11's max_tasks_per_child can deadlock the executor)
+            items, batch = list(items), self.workers * RUNS_PER_WORKER
+            for start in range(0, len(items), batch):
+                if start:
+                    self._pool.shutdown()
+                    self._pool = self._processes()
+                futures = {self._pool.submit(function, item): item for item in items[start:start + batch]}
+                for future in as_completed(futures):
+                    yield futures[future], future.result()
 
     def describe(self):
         if self.dask == "local":

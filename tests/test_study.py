@@ -5,7 +5,7 @@ import csv
 
 import pytest
 
-from cosim import project_fmus, runner, scenario
+from cosim import project_fmus, runner, scenario, study
 from cosim.study import Pool, Run, Study
 from cosim.system import ConfigurationError
 
@@ -130,3 +130,16 @@ def test_a_worker_that_dies_stops_the_study_keeping_the_finished_runs(tmp_path):
 def test_a_worker_count_below_one_is_refused(workers):
     with pytest.raises(ConfigurationError, match=f"--workers {workers}: expected at least 1"):
         Pool(workers)
+
+
+def test_workers_replaced_after_their_quota_give_the_same_records(pool, tmp_path, monkeypatch):
+    """pythonfmu leaks a little at each instantiation, so local workers hand over to fresh
+    processes after study.RUNS_PER_WORKER runs each; here after 2, so 6 runs meet 3 processes."""
+    values = [1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
+    monkeypatch.setattr(study, "RUNS_PER_WORKER", 2)
+    with Pool(1) as recycled:
+        fresh = Study(tmp_path / "recycled", "test", {"case": 9}, ["controller.k_p"], [SCENARIO]).execute(
+            _runs(values), recycled)
+    kept = Study(tmp_path / "kept", "test", {"case": 9}, ["controller.k_p"], [SCENARIO]).execute(_runs(values), pool)
+    assert [r["status"] for r in fresh] == ["ok"] * 6
+    assert repr(fresh) == repr(kept)  # repr: theta_res_deg is NaN in a 2 s run
