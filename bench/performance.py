@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+import host
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from cosim import project_fmus, scenario, ssp  # noqa: E402
@@ -270,14 +272,7 @@ def _percentile(values, q):
 
 
 def _machine():
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = host.cpu()
     versions = {"python": platform.python_version()}
     for package in ("gantry-crane-fmus", "fmpy", "pythonfmu", "numpy", "libcosimpy"):
         try:
