@@ -21,7 +21,9 @@ their parameters, the connections and the input signals.
 import difflib
 import gc
 import math
+import signal
 import sys
+import threading
 import time as wall
 import zipfile
 from dataclasses import dataclass, field
@@ -463,16 +465,22 @@ class Master:
         t_stop = self.system.stop_time if stop_time is None else stop_time
         steps = int(round(t_stop / h))
         values = {}
+        # Ctrl-C during an FMI call would raise KeyboardInterrupt inside a Python FMU, which
+        # pythonfmu answers with fmi2Fatal: it is taken at the next communication point instead
+        interrupted = []
+        previous_handler = None
+        if threading.current_thread() is threading.main_thread():
+            previous_handler = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
         try:
             self._instantiate()
             for name, unit in self.units.items():
                 self._call(unit, 0, 0.0, "setupExperiment", None, 0.0, steps * h)
                 self._set_start_values(unit, self.system.components[name].parameters, 0, 0.0)
-            for signal, source in self.sources.items():
-                values[signal] = float(source(0.0))
-            for signal, component, variable in self.targets:
+            for name, source in self.sources.items():
+                values[name] = float(source(0.0))
+            for name, component, variable in self.targets:
                 port = self.units[component].ports[variable]
-                self._call(self.units[component], 0, 0.0, "setReal", [port.variable.valueReference], [port.to_fmu(values[signal])])
+                self._call(self.units[component], 0, 0.0, "setReal", [port.variable.valueReference], [port.to_fmu(values[name])])
             for unit in self.units.values():
                 self._call(unit, 0, 0.0, "enterInitializationMode")
                 self._call(unit, 0, 0.0, "exitInitializationMode")
@@ -485,10 +493,12 @@ class Master:
             start = wall.monotonic()
             for k in range(steps + 1):
                 t = k * h
+                if interrupted:
+                    raise KeyboardInterrupt
                 if self.real_time:
                     values["lateness"] = self._pace(start + t, k, t, h)
-                for signal, source in self.sources.items():
-                    values[signal] = float(source(t))
+                for name, source in self.sources.items():
+                    values[name] = float(source(t))
                 if gauss_seidel:
                     # outputs at t_k in dependency order; a feed-through unit first gets its inputs
                     for name in self.order:
@@ -515,6 +525,8 @@ class Master:
         finally:
             gc.enable()
             self._free()
+            if previous_handler is not None:
+                signal.signal(signal.SIGINT, previous_handler)
 
     def _pace(self, deadline, k, t, h):
         """Wait for the deadline of point k; returns how late the point starts [s].

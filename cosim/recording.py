@@ -24,6 +24,12 @@ class CsvRecorder:
         self.file.flush()
         self.rows += 1
 
+    def written(self):
+        """The rows on disk (an interrupt can land between a row's write and the count of rows)."""
+        self.file.flush()
+        with open(self.path, "rb") as file:
+            return sum(chunk.count(b"\n") for chunk in iter(lambda: file.read(1 << 20), b"")) - 1
+
     def close(self):
         self.file.close()
 

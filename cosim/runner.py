@@ -56,11 +56,11 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
             master.run(recorder, progress=progress)
         except StepFailure as failure:
             raise RunFailed(f"{system.name}: the run stopped at step {failure.step} (t = {failure.time:.6g} s): "
-                            f"{failure}\nthe {recorder.rows} rows before it are in {results_path}") from None
+                            f"{failure}\nthe {recorder.written()} rows before it are in {results_path}") from None
         except KeyboardInterrupt:
-            raise RunFailed(f"{system.name}: interrupted; the {recorder.rows} rows before it are in {results_path}") from None
+            raise RunFailed(f"{system.name}: interrupted; the {recorder.written()} rows before it are in {results_path}") from None
         except OSError as error:  # e.g. the disk filled up while results.csv grew
-            raise RunFailed(f"{system.name}: the run stopped: {error}\nthe {recorder.rows} rows before it are in "
+            raise RunFailed(f"{system.name}: the run stopped: {error}\nthe {recorder.written()} rows before it are in "
                             f"{results_path}") from None
     results = recording.read(results_path)
     # with a coarser output the metrics are those of the recorded rows (F_a held over each interval)

@@ -3,6 +3,10 @@ and nothing written; an FMU that fails mid-run stops the run and keeps the rows 
 import errno
 import json
 import shutil
+import signal
+import subprocess
+import sys
+import time
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -189,6 +193,29 @@ def test_a_model_exception_mid_run_stops_with_advice_and_keeps_the_rows(fmus, tm
     assert "a fault of that FMU, not of the scenario; report it to the FMU's author with this log" in done.stderr
     assert f"the 101 rows before it are in {out / 'results.csv'}" in done.stderr
     assert len(results(out / "results.csv")) == 101
+
+
+def test_metric_roles_that_name_no_recorded_column(fmus, tmp_path):
+    path = write_scenario(tmp_path / "s.toml", fmus, E1_BODY.replace('position = "plant.x"', 'position = "plant.y"'))
+    _refused(tmp_path, "run", path, expect=["metrics.position = 'plant.y' is not a recorded column; the columns are "
+                                            "plant.x, plant.x_dot"])
+
+
+def test_an_interrupted_run_keeps_its_rows_and_says_where_they_are(tmp_path):
+    """Ctrl-C (SIGINT) in the middle of a long run."""
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "e1-proposed", "--stop-time", "600",
+                                "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "results.csv").exists() or len((out / "results.csv").read_text().splitlines()) < 50:
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 1
+    rows = len(results(out / "results.csv"))
+    assert f"e1-proposed: interrupted; the {rows} rows before it are in {out / 'results.csv'}" in stderr
+    assert rows >= 49
 
 
 def test_an_output_folder_that_cannot_be_made(tmp_path):

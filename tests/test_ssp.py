@@ -88,3 +88,16 @@ def test_an_archive_member_that_climbs_out_is_refused(tmp_path):
     (tmp_path / "junk.ssp").write_bytes(b"PK not a zip")
     with pytest.raises(ConfigurationError, match="not a readable SSP archive"):
         ssp.read(tmp_path / "junk.ssp")
+
+
+def test_a_system_file_may_call_only_the_projects_signal_functions(fmus, tmp_path):
+    """A function signal imports and calls the code it names; an SSP can come from anyone."""
+    scenario_file = write_scenario(tmp_path / "e1.toml", fmus, E1_BODY)
+    assert cosim("export-ssp", scenario_file, tmp_path / "e1.ssd").returncode == 0
+    text = (tmp_path / "e1.ssd").read_text()
+    hostile = text.replace('"kind": "constant"', '"function": "os:system", "kind": "function"')
+    assert hostile != text
+    (tmp_path / "hostile.ssd").write_text(hostile)
+    with pytest.raises(ConfigurationError, match="signal 'x_d' calls 'os:system'; a system file may only call "
+                                                 "functions of crane.signals"):
+        ssp.read(tmp_path / "hostile.ssd")
