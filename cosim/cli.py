@@ -277,11 +277,12 @@ def main(argv=None):
 def entry():
     """The ``crane-cosim`` command: ``main``, then an exit that skips the interpreter's teardown.
 
-    With pythonfmu's native library loaded, interpreter teardown has, now and then, ended in a
-    heap-corruption abort ("corrupted double-linked list") after all work was done and written
-    (three times in about forty runs here; the cause is inside pythonfmu's library and not yet
-    found). The command's output is complete before it, so the process ends with os._exit once
-    its streams are flushed, and its exit code says what ``main`` said.
+    With many copies of pythonfmu's native library loaded, the exit handlers ended now and then
+    in a heap-corruption abort ("corrupted double-linked list") after all work was done and
+    written. The status layer now loads one copy per process (``loadShared`` in
+    fmu_framework/native/status_layer.c); the command still ends with os._exit once its
+    streams are flushed, so that nothing in a teardown it does not need can change the exit
+    code ``main`` gave.
     """
     code = main()
     scratch.remove_all()

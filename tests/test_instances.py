@@ -112,3 +112,19 @@ def test_fmus_instantiated_again_and_again_in_one_process(fmus):
     result = subprocess.run([sys.executable, "-c", script, *map(str, simulated)], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.strip() == "done"
+
+
+def test_an_importer_that_extracts_every_run_loads_pythonfmu_once(fmus):
+    """fmpy's simulate_fmu extracts the FMU afresh each time; hundreds of copies of pythonfmu's
+    library in one process ended now and then in a heap corruption at exit (a core dump showed
+    it in the exit handlers). The status layer shares the first copy (same bytes only)."""
+    script = ("import sys\nfrom fmpy import simulate_fmu\n"
+              "for i in range(10):\n"
+              "    for path in sys.argv[1:]:\n"
+              "        simulate_fmu(path, stop_time=0.01)\n"
+              "maps = open('/proc/self/maps').read().splitlines()\n"
+              "print(len({line.split(None, 5)[5] for line in maps if 'pythonfmu-export.so' in line}))\n")
+    simulated = [fmus[name] for name in ("CranePlant", "CraneController")]
+    result = subprocess.run([sys.executable, "-c", script, *map(str, simulated)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.strip() == "1"

@@ -133,6 +133,33 @@ static void readGuid(FILE *file) {
     }
 }
 
+#ifndef _WIN32
+/* One copy of pythonfmu's library per process. An importer that extracts the FMU afresh for
+   every run (fmpy's simulate_fmu does) loads a new copy of it each time from another folder;
+   hundreds of copies in one process ended, now and then, in a heap corruption at exit. The
+   first copy's path is kept in an environment variable named by a hash of the library's bytes
+   (so only an identical library is shared), and later loads take that copy if this process
+   has it loaded (RTLD_NOLOAD: the file itself may be gone). */
+static void *loadShared(const char *path) {
+    FILE *file = fopen(path, "rb");
+    if (!file) return dlopen(path, RTLD_NOW | RTLD_LOCAL);  /* dlerror() then says why */
+    unsigned long long hash = 14695981039346656037ULL;  /* FNV-1a, 64 bits */
+    unsigned char block[65536];
+    size_t n;
+    while ((n = fread(block, 1, sizeof(block), file)) > 0)
+        for (size_t i = 0; i < n; i++) hash = (hash ^ block[i]) * 1099511628211ULL;
+    fclose(file);
+    char name[64];
+    snprintf(name, sizeof(name), "GANTRY_CRANE_FMUS_PYTHONFMU_%016llx", hash);
+    const char *first = getenv(name);
+    void *library = first ? dlopen(first, RTLD_NOW | RTLD_LOCAL | RTLD_NOLOAD) : NULL;
+    if (library) return library;
+    library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (library) setenv(name, path, 1);
+    return library;
+}
+#endif
+
 /* Loads the inner library from the folder of this one; returns an error text or NULL. */
 static const char *loadInner(void) {
     if (innerLib) return NULL;
@@ -172,7 +199,7 @@ static const char *loadInner(void) {
     /* RTLD_LOCAL keeps the inner library's fmi2 names out of the global scope. (RTLD_DEEPBIND
        would also bind its own calls to itself, but it gives it a lookup order of its own for
        libstdc++ and malloc, a known source of heap corruption.) */
-    innerLib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    innerLib = loadShared(path);
     if (!innerLib) {
         /* the usual cause in a non-Python host: no libpython in the process */
         static char reason[MAX_PATH_BYTES + 256];
