@@ -29,7 +29,12 @@ def _system(port, stop_time=20.0):
 
 def test_lockstep_loop_reaches_the_target_from_encoder_positions(emulator, tmp_path):
     server = emulator()
-    metrics = runner.run(_system(server.address[1]), tmp_path)
+    system = _system(server.address[1])
+    # a lost answer here can only be a datagram lost on loopback: 0.5 s, not the scenario's
+    # 50 ms, so that a busy machine's scheduling (the emulator is a thread of this process) is not
+    # counted as one
+    system.components["plant"].parameters["timeout"] = 0.5
+    metrics = runner.run(system, tmp_path)
     # E1 in simulation with measured rates: x_f 0.603 m, theta_max 7.0 deg; here the rates are
     # estimated from 0.1 mm / 0.1 deg encoders
     assert metrics["x_f"] == pytest.approx(0.6, abs=0.01)
