@@ -8,7 +8,8 @@ and one hour of simulated crane moves (720,000 steps of 5 ms), each against an i
   cycle logs a warning or an error.
 - **Resets.** One instance is reset 1000 times, in turn after fmi2Terminate and straight from a
   completed step, and initialized with two parameter sets in turn: set A gives every parameter
-  a value of its own, set B none (the start values of the modelDescription). Each run after a
+  a value of its own, set B none (the start values of the modelDescription; the testbed bridge
+  only its timeout). Each run after a
   reset equals, bit for bit, the run of a fresh instance with the same set: a reset restores
   the start values (B after A) and the state (A after B).
 - **One hour.** The master runs E1 (CranePlant and CraneController on the testbed model with
@@ -115,7 +116,10 @@ EXERCISES = {
     "CraneTestbed": (
         Exercise({"timeout": 0.5, "retries": 1}, tuple({"F_a": F} for F in _FORCES_A),
                  _TESTBED, _TESTBED_COUNTS, Settings(plant=dict(parameters.TESTBED_UNCERTAIN_LOAD), rates=True)),
-        Exercise({}, tuple({"F_a": F} for F in _FORCES_B), _TESTBED, _TESTBED_COUNTS, Settings()),
+        # set B keeps the start values but the wait for an answer: with the default 50 ms, a busy
+        # moment of a 2-core machine (the emulator is a thread of this process) counted as a lost
+        # answer once in 1000 resets; a lost answer must mean a datagram lost on loopback
+        Exercise({"timeout": 1.0}, tuple({"F_a": F} for F in _FORCES_B), _TESTBED, _TESTBED_COUNTS, Settings()),
     ),
 }
 
