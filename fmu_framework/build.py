@@ -6,6 +6,8 @@ The layout of an FMU built here::
     binaries/linux64/<Model>.so       the status layer (native/status_layer.c), which loads
     binaries/linux64/pythonfmu-export.so   pythonfmu's own export library
     binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows
+    resources/python-runtime.txt      the Python the build ran in, for a host that has none
+                                      (native/python_runtime.c reads it)
     resources/slavemodule.txt         "<unique>_entry", the module pythonfmu imports
     resources/<unique>_entry.py       defines the model class as a subclass of the packed one
                                       (pythonfmu looks for the class in this file itself, and
@@ -30,6 +32,7 @@ import re
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -40,7 +43,9 @@ import pythonfmu
 from .model_description import model_description
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
-NATIVE_SOURCE = Path(__file__).resolve().parent / "native" / "status_layer.c"
+NATIVE = Path(__file__).resolve().parent / "native"
+#: the status layer's sources, compiled into one library per platform
+NATIVE_SOURCES = (NATIVE / "status_layer.c", NATIVE / "python_runtime.c", NATIVE / "python_runtime.h")
 PYTHONFMU_BINARIES = Path(pythonfmu.__file__).resolve().parent / "resources" / "binaries"
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 
@@ -55,9 +60,13 @@ PYTHONFMU_RUNTIME = ("fmi2slave.py", "enums.py", "variables.py", "logmsg.py", "d
 
 #: FMI platform -> (Zig target, library suffix, extra flags, pythonfmu's library name)
 PLATFORMS = {
-    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl"], "libpythonfmu-export.so"),
-    "win64": ("x86_64-windows-gnu", ".dll", [], "pythonfmu-export.dll"),
+    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl", "-lpthread"], "libpythonfmu-export.so"),
+    "win64": ("x86_64-windows-gnu", ".dll", ["-ladvapi32"], "pythonfmu-export.dll"),  # advapi32: the registry
 }
+#: the Python versions the packed runtime runs on, which the binary looks for in a host without
+#: Python: from the project's lowest (requires-python) to the newest tried here with pythonfmu
+#: 0.7's export library. A newer one named by GANTRY_CRANE_FMUS_PYTHON is taken too.
+RUNTIME_PYTHONS = ("3.11", "3.12", "3.13")
 INNER_LIBRARY = "pythonfmu-export"
 
 
@@ -148,13 +157,30 @@ def entry_module(unique, model_module, class_name):
             f"    {class_name} = {class_name}\n")
 
 
+def python_record():
+    """The text of resources/python-runtime.txt: the Python this build runs in (its shared
+    library and home, for the FMU's binary in a host that has no Python) and the versions the
+    packed runtime runs on."""
+    platform = {"linux": "linux64", "win32": "win64"}.get(sys.platform, sys.platform)
+    lines = ["# The Python the FMU was built with, for a host that has none (see native/python_runtime.c)",
+             f"platform {platform}", f"version {sys.version_info.major}.{sys.version_info.minor}",
+             f"home {sys.base_prefix}"]
+    if platform == "linux64" and sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        library = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+        if library.is_file():
+            lines.append(f"library {library}")
+    lines.append(f"runs-on {' '.join(RUNTIME_PYTHONS)}")
+    return "\n".join(lines) + "\n"
+
+
 def compile_status_layer(platform, destination):
     """Compile native/status_layer.c for an FMI platform into ``destination`` (a file path)."""
     target, _, flags, _ = PLATFORMS[platform]
     with tempfile.TemporaryDirectory(prefix="status_layer_") as scratch:
         output = Path(scratch) / destination.name
         command = [sys.executable, "-m", "ziglang", "cc", "-target", target, "-shared", "-O2", "-Wall",
-                   "-Wextra", "-Werror", f"-I{FMI_HEADERS}", "-o", str(output), str(NATIVE_SOURCE), *flags]
+                   "-Wextra", "-Werror", f"-I{FMI_HEADERS}", "-o", str(output),
+                   *(str(path) for path in NATIVE_SOURCES if path.suffix == ".c"), *flags]
         result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode != 0:
             raise BuildError(f"compiling the status layer for {platform} failed:\n{' '.join(command)}\n"
@@ -165,7 +191,7 @@ def compile_status_layer(platform, destination):
 
 def status_layer(platform, cache):
     """The compiled status layer for a platform, compiled once per source version into ``cache``."""
-    digest = hashlib.sha256(NATIVE_SOURCE.read_bytes() + platform.encode()).hexdigest()[:16]
+    digest = hashlib.sha256(b"".join(path.read_bytes() for path in NATIVE_SOURCES) + platform.encode()).hexdigest()[:16]
     path = cache / f"status_layer-{platform}-{digest}{PLATFORMS[platform][1]}"
     if not path.exists():
         compile_status_layer(platform, path)
@@ -193,7 +219,8 @@ def build_fmu(model_module, class_name, out_dir, log=print):
     digest = hashlib.sha256()
     for path in sorted(sources):
         digest.update(path.encode() + b"\0" + sources[path].encode() + b"\0")
-    digest.update(NATIVE_SOURCE.read_bytes())
+    for path in NATIVE_SOURCES:
+        digest.update(path.read_bytes())
     unique = f"{class_name.lower()}_{digest.hexdigest()[:10]}"
     xml = model_description(model_class, digest.hexdigest(), project_version())
 
@@ -209,6 +236,7 @@ def build_fmu(model_module, class_name, out_dir, log=print):
         for platform, (_, suffix, _, inner_name) in PLATFORMS.items():
             fmu.write(layers[platform], f"binaries/{platform}/{class_name}{suffix}")
             fmu.write(PYTHONFMU_BINARIES / platform / inner_name, f"binaries/{platform}/{INNER_LIBRARY}{suffix}")
+        fmu.writestr("resources/python-runtime.txt", python_record())
         fmu.writestr("resources/slavemodule.txt", f"{unique}_entry")
         fmu.writestr(f"resources/{unique}_entry.py", entry_module(unique, model_module, class_name))
         for path in sorted(sources):

@@ -1,48 +1,206 @@
-"""Our FMUs in a host that is not Python: a small C importer (dlopen, fmi2Instantiate ...
-fmi2DoStep) closes the E1 loop with libpython preloaded, as such hosts need on Linux, and
-gets the master's results."""
+"""Our FMUs in a host that is not Python: a small C importer (tests/c_importer/host.c: dlopen,
+fmi2Instantiate ... fmi2DoStep) with no Python in its process and nothing preloaded. The FMU's
+binary brings up a Python itself (fmu_framework/native/python_runtime.c); the loop equals the
+master's, from any thread, across unloads of the FMU libraries, and with a standard library
+that has no site-packages at all."""
+import glob
 import os
 import shutil
 import subprocess
-import sysconfig
+import sys
 from pathlib import Path
 
 import fmpy
 import numpy as np
+import pytest
 from fmpy import extract, read_model_description
 
-from cosim_helpers import cosim, results
+from cosim_helpers import cosim
 
 HERE = Path(__file__).resolve().parent / "c_importer"
+NAMES = ("x", "x_dot", "theta", "theta_dot")
+#: the variable a user names a Python with (docs/importing.md)
+VARIABLE = "GANTRY_CRANE_FMUS_PYTHON"
 
 
-def test_c_host_closes_the_e1_loop_like_the_master(fmus, tmp_path):
+def _environment(**extra):
+    """The host's environment: nothing preloaded, no Python named, no Python path of ours."""
+    drop = {"LD_PRELOAD", VARIABLE, "PYTHONHOME", "PYTHONPATH"}
+    return {**{k: v for k, v in os.environ.items() if k not in drop}, **extra}
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
     compiler = shutil.which("cc") or shutil.which("gcc")
     assert compiler, "the tests need the system C compiler (cc)"
-    host = tmp_path / "host"
-    subprocess.run([compiler, "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", host,
-                    HERE / "host.c", "-ldl"], check=True)
-    plant_dir, controller_dir = extract(fmus["CranePlant"]), extract(fmus["CraneController"])
-    descriptions = [read_model_description(fmus[model]) for model in ("CranePlant", "CraneController")]
-    plant, controller = ({v.name: v.valueReference for v in d.modelVariables} for d in descriptions)
-    names = ("x", "x_dot", "theta", "theta_dot")
-    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-    assert libpython.is_file(), f"this Python has no shared libpython ({libpython}) to preload"
-    environment = dict(os.environ, LD_PRELOAD=str(libpython))
-    arguments = [host, plant_dir, "CranePlant", controller_dir, "CraneController", "4000", "0.005",
-                 *(str(plant[n]) for n in names), *(str(controller[n]) for n in names),
-                 str(controller["F_a"]), str(plant["F_a"]), *(d.guid for d in descriptions)]
-    alone = subprocess.run(arguments, capture_output=True, text=True, cwd=tmp_path,
-                           env={k: v for k, v in os.environ.items() if k != "LD_PRELOAD"})
-    assert alone.returncode != 0  # without libpython the FMU says why
-    assert "cannot load the Python FMU library" in alone.stderr and "LD_PRELOAD=libpython" in alone.stderr
-    done = subprocess.run(arguments, capture_output=True, text=True, env=environment, cwd=tmp_path)
+    path = tmp_path_factory.mktemp("host") / "host"
+    subprocess.run([compiler, "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", path,
+                    HERE / "host.c", "-ldl", "-lpthread"], check=True)
+    return path
+
+
+@pytest.fixture(scope="module")
+def loop(fmus, host):
+    """``loop(*options, plant_dir=..., env=...)``: runs host.c's E1 loop; returns the process."""
+    folders = {model: extract(fmus[model]) for model in ("CranePlant", "CraneController")}
+    descriptions = {model: read_model_description(fmus[model]) for model in folders}
+    plant, controller = ({v.name: v.valueReference for v in descriptions[m].modelVariables} for m in folders)
+
+    def run(*options, plant_dir=None, env=None, steps=4000):
+        arguments = [host, "loop", *options, str(steps), "0.005",
+                     plant_dir or folders["CranePlant"], "CranePlant", descriptions["CranePlant"].guid,
+                     folders["CraneController"], "CraneController", descriptions["CraneController"].guid,
+                     *(str(plant[n]) for n in NAMES), *(str(controller[n]) for n in NAMES),
+                     str(controller["F_a"]), str(plant["F_a"])]
+        return subprocess.run(arguments, capture_output=True, text=True, env=env or _environment())
+    run.plant_dir = folders["CranePlant"]
+    return run
+
+
+def _rows(done):
+    """{run: array of (time, x, x_dot, theta, theta_dot, F_a)} from host.c's CSV."""
     assert done.returncode == 0, done.stderr[-3000:]
-    (tmp_path / "host.csv").write_text(done.stdout)
-    theirs = results(tmp_path / "host.csv")
-    assert cosim("run", "e1-proposed", "--out", tmp_path / "master").returncode == 0
-    ours = results(tmp_path / "master" / "results.csv")
-    assert len(theirs) == len(ours) == 4001
-    for name in names:
-        assert np.max(np.abs(theirs[name] - ours[f"plant.{name}"])) < 1e-12, name
-    assert np.max(np.abs(theirs["F_a"] - ours["controller.F_a"])) < 1e-12
+    table = np.loadtxt(done.stdout.splitlines()[1:], delimiter=",")
+    return {int(run): table[table[:, 0] == run, 1:] for run in np.unique(table[:, 0])}
+
+
+@pytest.fixture(scope="module")
+def master_e1(tmp_path_factory):
+    out = tmp_path_factory.mktemp("master")
+    done = cosim("run", "e1-proposed", "--out", out)
+    assert done.returncode == 0, done.stderr
+    return np.genfromtxt(out / "results.csv", delimiter=",", names=True, deletechars="")
+
+
+def _assert_equals_master(rows, master):
+    assert len(rows) == len(master) == 4001
+    for column, name in enumerate(NAMES, start=1):
+        assert np.max(np.abs(rows[:, column] - master[f"plant.{name}"])) < 1e-12, name
+    assert np.max(np.abs(rows[:, 5] - master["controller.F_a"])) < 1e-12
+
+
+def _hidden_record(fmus, tmp_path):
+    """An extracted plant whose build record names a Python that no machine has: the recorded
+    library is missing and its version and the others it runs on are 3.98 and 3.99."""
+    folder = Path(extract(fmus["CranePlant"], unzipdir=tmp_path / "hidden"))
+    record = folder / "resources" / "python-runtime.txt"
+    lines = [line for line in record.read_text().splitlines() if not line.startswith(("library", "version", "runs-on"))]
+    record.write_text("\n".join([*lines, f"library {tmp_path / 'gone' / 'libpython3.98.so.1.0'}", "version 3.98",
+                                 "runs-on 3.98 3.99"]) + "\n")
+    return folder
+
+
+def test_the_c_host_closes_e1_without_preloading_and_equals_the_master(loop, master_e1):
+    done = loop("--log")
+    _assert_equals_master(_rows(done)[1], master_e1)
+    # the plant brought up the Python it was built with; the controller found it in the process
+    said = [line for line in done.stderr.splitlines() if "runs in" in line]
+    assert len(said) == 2, done.stderr[-2000:]
+    assert f"the Python this FMU was built with: Python {sys.version.split()[0]}" in said[0]
+    assert "the Python already in this process" in said[1]
+    # two FMUs, one interpreter: a single libpython mapped in the process
+    mapped = [line for line in done.stderr.splitlines() if line.startswith("mapped ")]
+    assert len(mapped) == 1, mapped
+
+
+def test_every_call_from_another_thread_than_the_instantiating_one(loop):
+    """Each communication point's calls in a new thread (as libcosim's workers do): the GIL is
+    taken around every call, and the results are those of one thread, bit for bit."""
+    threaded, plain = _rows(loop("--threads")), _rows(loop())
+    assert np.array_equal(threaded[1], plain[1])
+
+
+def test_unloading_and_loading_the_fmus_again_five_times(loop):
+    """Simulink unloads an FMU's library after a run and loads it for the next: the interpreter
+    the FMU brought up and pythonfmu's library stay, and every run equals the first."""
+    done = loop("--runs", "5")
+    runs = _rows(done)
+    assert sorted(runs) == [1, 2, 3, 4, 5]
+    for run in (2, 3, 4, 5):
+        assert np.array_equal(runs[run], runs[1]), run
+    unloaded = [line for line in done.stderr.splitlines() if line.startswith("unloaded ")]
+    assert len(unloaded) == 10 and all(line.endswith(": yes") for line in unloaded), unloaded
+
+
+def test_a_standard_library_without_site_packages_is_enough(loop, master_e1, tmp_path):
+    """The FMU imports nothing from outside it but the standard library: a Python home whose
+    site-packages is empty (the real standard library, linked) runs E1 as the master does."""
+    stdlib = Path(sys.base_prefix) / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    home = tmp_path / "home"
+    view = home / "lib" / stdlib.name
+    (view / "site-packages").mkdir(parents=True)
+    for entry in stdlib.iterdir():
+        if entry.name != "site-packages":
+            (view / entry.name).symlink_to(entry)
+    done = loop("--log", env=_environment(PYTHONHOME=str(home), PYTHONNOUSERSITE="1"))
+    _assert_equals_master(_rows(done)[1], master_e1)
+    assert f"home {home}" in done.stderr
+
+
+def test_no_python_found_is_one_message_with_every_place_tried(loop, fmus, tmp_path):
+    not_python = tmp_path / "libpython3.11.so.1.0"
+    not_python.write_text("not a shared library\n")
+    done = loop(plant_dir=_hidden_record(fmus, tmp_path), env=_environment(**{VARIABLE: str(not_python)}))
+    assert done.returncode == 2, done.stderr[-2000:]  # the host's own "instantiation failed", not a signal
+    message = done.stderr[done.stderr.index("cannot load the Python FMU library"):]
+    assert "no Python could be loaded; tried, in this order:" in message
+    assert f"1. {VARIABLE}={not_python}" in message
+    assert "2. the Python this FMU was built with" in message and "libpython3.98.so.1.0" in message
+    assert "3. libpython3.98.so.1.0 on the loader's search path" in message
+    assert "4. libpython3.99.so.1.0 on the loader's search path" in message
+    assert f"with the environment variable {VARIABLE}" in message
+
+
+def test_the_same_library_by_its_soname_when_the_recorded_one_is_gone(loop, master_e1, fmus, tmp_path):
+    soname = f"libpython{sys.version_info.major}.{sys.version_info.minor}.so.1.0"
+    found = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True).stdout if shutil.which("ldconfig") else ""
+    if soname not in found:
+        pytest.skip(f"the loader's search path has no {soname} on this machine (ldconfig -p)")
+    folder = Path(extract(fmus["CranePlant"], unzipdir=tmp_path / "moved"))
+    record = folder / "resources" / "python-runtime.txt"
+    record.write_text("".join(line if not line.startswith("library") else f"library {tmp_path}/gone/{soname}\n"
+                              for line in record.read_text().splitlines(keepends=True)))
+    done = loop("--log", plant_dir=folder)
+    _assert_equals_master(_rows(done)[1], master_e1)
+    assert f"runs in {soname} on the loader's search path" in done.stderr
+
+
+def _other_pythons():
+    """Shared libraries of other Python 3 versions the FMUs run on, found on this machine."""
+    found = {}
+    for minor in (12, 13):
+        for pattern in (f"{Path(sys.base_prefix).parent}/3.{minor}*/lib/libpython3.{minor}.so.1.0",
+                        f"/usr/lib/*/libpython3.{minor}.so.1.0", f"/usr/local/lib/libpython3.{minor}.so.1.0"):
+            hits = sorted(glob.glob(pattern))
+            if hits:
+                found.setdefault(minor, hits[0])
+    return found
+
+
+@pytest.mark.parametrize("minor", [12, 13])
+def test_another_python_named_by_the_variable(loop, master_e1, minor):
+    library = _other_pythons().get(minor)
+    if library is None:
+        pytest.skip(f"no shared libpython3.{minor} on this machine to name")
+    done = loop("--log", env=_environment(**{VARIABLE: library}))
+    _assert_equals_master(_rows(done)[1], master_e1)
+    assert f"runs in {VARIABLE}={library}: Python 3.{minor}." in done.stderr
+
+
+def test_instantiate_and_free_100_times_in_a_c_host(fmus, host, tmp_path):
+    """Resident memory over 100 cycles of instantiate, initialize, 10 steps, terminate, free.
+    pythonfmu 0.7 itself leaks about 1.4 KiB of Python objects per instantiation (its class search
+    never releases the list and the strings it makes of the class's MRO: 18 objects per
+    fmi2Instantiate under tracemalloc), which with the allocator's rounding shows as 3 to 4 KiB
+    per cycle here. What the FMU adds per instance
+    beyond that, a second interpreter, a library loaded again (100 KiB and more each), fails
+    the bound of 8 KiB per cycle after the first 20 cycles."""
+    folder = extract(fmus["CranePlant"])
+    guid = read_model_description(fmus["CranePlant"]).guid
+    done = subprocess.run([host, "cycles", "100", "10", folder, "CranePlant", guid], capture_output=True, text=True,
+                          env=_environment())
+    assert done.returncode == 0, done.stderr[-2000:]
+    resident = np.loadtxt(done.stdout.splitlines()[1:], delimiter=",")[:, 1]
+    assert len(resident) == 100
+    growth = (resident[-1] - resident[19]) / 80
+    assert growth < 8.0, f"{growth:.1f} KiB per cycle"

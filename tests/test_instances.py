@@ -90,7 +90,7 @@ def test_no_two_fmus_share_a_module_name(fmus):
             names = archive.namelist()
             slave_module = archive.read("resources/slavemodule.txt").decode().strip()
         top = {name.split("/")[1].removesuffix(".py") for name in names
-               if name.startswith("resources/") and name.count("/") >= 1 and name != "resources/slavemodule.txt"}
+               if name.startswith("resources/") and not (name.count("/") == 1 and name.endswith(".txt"))}
         assert slave_module in top
         assert all(t.startswith(model.lower() + "_") for t in top), top
         tops[model] = top

@@ -30,6 +30,20 @@ def test_win64_binary_exports_every_function(fmus, model):
     assert "pythonfmu-export.dll".encode("utf-16-le") in layer.__data__
 
 
+def test_win64_binary_finds_python_at_run_time(fmus):
+    """The win64 layer links no Python: it imports only Windows' own libraries and finds
+    python3.dll at run time (named folder, the build's install folder, PATH, the registry)."""
+    with zipfile.ZipFile(fmus["CranePlant"]) as archive:
+        layer = pefile.PE(data=archive.read("binaries/win64/CranePlant.dll"))
+    imported = {entry.dll.decode().lower() for entry in layer.DIRECTORY_ENTRY_IMPORT}
+    assert imported <= {"kernel32.dll", "advapi32.dll"} | {name for name in imported if name.startswith("api-ms-win-crt-")}
+    assert not any("python" in name for name in imported)
+    data = layer.__data__
+    for wide in ("python3.dll", "python3%d.dll", "Software\\Python\\PythonCore\\3.%d\\InstallPath", "PATH"):
+        assert wide.encode("utf-16-le") in data, wide
+    assert b"GANTRY_CRANE_FMUS_PYTHON" in data and b"PYTHONHOME" in data
+
+
 def test_linux64_binary_exports_every_function(fmus, tmp_path):
     with zipfile.ZipFile(fmus["CranePlant"]) as archive:
         archive.extract("binaries/linux64/CranePlant.so", tmp_path)
@@ -42,6 +56,10 @@ def test_linux64_binary_exports_every_function(fmus, tmp_path):
 
 def test_debug_logging_categories_are_accepted_and_errors_still_pass(fmus):
     instance = Instance(fmus["CraneController"], logging_on=True)
+    # with logging on, fmi2Instantiate says at info level which Python the FMU runs in
+    assert [(status, category) for status, category, _ in instance.log] == [(OK, "logAll")]
+    assert "runs in the Python already in this process: Python 3." in instance.log[0][2]
+    instance.log.clear()
     assert instance.call("setDebugLogging", True, ["logStatusError"])[0] == OK
     assert instance.set(alpha=0.0) == ERROR
     assert [status for status, _, _ in instance.log] == [ERROR]

@@ -23,7 +23,9 @@
  * fatals always (as the Reference FMUs do), other messages only when the importer enabled
  * logging for their category.
  *
- * The inner library is binaries/<platform>/pythonfmu-export.<ext> beside this one.
+ * The inner library is binaries/<platform>/pythonfmu-export.<ext> beside this one. Before it is
+ * loaded, python_runtime.c makes sure a Python is in the process (a host that is not Python has
+ * none); both stay loaded for the life of the process.
  */
 #ifndef _WIN32
 #define _GNU_SOURCE /* dladdr */
@@ -35,15 +37,24 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "python_runtime.h"
 
 #ifdef _WIN32
 #include <windows.h>
 #define INNER_NAME L"pythonfmu-export.dll"
 typedef HMODULE LibHandle;
+/* loading is serialized: hosts may instantiate from several threads at once */
+static SRWLOCK loading = SRWLOCK_INIT;
+#define LOCK() AcquireSRWLockExclusive(&loading)
+#define UNLOCK() ReleaseSRWLockExclusive(&loading)
 #else
 #include <dlfcn.h>
+#include <pthread.h>
 #define INNER_NAME "pythonfmu-export.so"
 typedef void *LibHandle;
+static pthread_mutex_t loading = PTHREAD_MUTEX_INITIALIZER;
+#define LOCK() pthread_mutex_lock(&loading)
+#define UNLOCK() pthread_mutex_unlock(&loading)
 #endif
 
 #define MAX_CATEGORIES 16
@@ -105,6 +116,7 @@ static LibHandle innerLib = NULL;
 static InnerApi api;
 static char modelIdentifier[256] = "FMU";  /* this library's file name without its extension */
 static char guid[128] = "";                 /* from the modelDescription.xml two folders up; "" if unread */
+static char python[MAX_PATH_BYTES + 256] = ""; /* which Python the FMU runs in, and how it was found */
 
 static void *lookup(const char *name) {
 #ifdef _WIN32
@@ -142,7 +154,7 @@ static void readGuid(FILE *file) {
    has it loaded (RTLD_NOLOAD: the file itself may be gone). */
 static void *loadShared(const char *path) {
     FILE *file = fopen(path, "rb");
-    if (!file) return dlopen(path, RTLD_NOW | RTLD_LOCAL);  /* dlerror() then says why */
+    if (!file) return dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);  /* dlerror() then says why */
     unsigned long long hash = 14695981039346656037ULL;  /* FNV-1a, 64 bits */
     unsigned char block[65536];
     size_t n;
@@ -154,15 +166,18 @@ static void *loadShared(const char *path) {
     const char *first = getenv(name);
     void *library = first ? dlopen(first, RTLD_NOW | RTLD_LOCAL | RTLD_NOLOAD) : NULL;
     if (library) return library;
-    library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    /* never unloaded: its interpreter state outlives this layer, which a host may unload */
+    library = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
     if (library) setenv(name, path, 1);
     return library;
 }
 #endif
 
-/* Loads the inner library from the folder of this one; returns an error text or NULL. */
+/* Loads a Python and the inner library from the folder of this one; returns an error text or
+   NULL. The caller holds the loading lock. */
 static const char *loadInner(void) {
     if (innerLib) return NULL;
+    const char *problem;
 #ifdef _WIN32
     static wchar_t path[MAX_PATH];
     HMODULE self = NULL;
@@ -179,9 +194,15 @@ static const char *loadInner(void) {
     WideCharToMultiByte(CP_UTF8, 0, slash + 1, -1, modelIdentifier, sizeof(modelIdentifier), NULL, NULL);
     wcscpy(slash + 1, L"..\\..\\modelDescription.xml");
     readGuid(_wfopen(path, L"rb"));
+    char folder[MAX_PATH_BYTES];
+    slash[1] = L'\0';
+    WideCharToMultiByte(CP_UTF8, 0, path, -1, folder, sizeof(folder), NULL, NULL);
+    if ((problem = pythonEnsure(folder, python, sizeof(python)))) return problem;
     wcscpy(slash + 1, INNER_NAME);
     innerLib = LoadLibraryExW(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
-    if (!innerLib) return "cannot load binaries/win64/pythonfmu-export.dll (is a 64-bit Python on the PATH?)";
+    if (!innerLib) return "cannot load binaries/win64/pythonfmu-export.dll beside this one";
+    HMODULE pinned; /* never unloaded: its interpreter state outlives this layer, which a host may unload */
+    GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_PIN, path, &pinned);
 #else
     static char path[MAX_PATH_BYTES];
     Dl_info info;
@@ -195,16 +216,16 @@ static const char *loadInner(void) {
     memcpy(path, info.dli_fname, dir);
     strcpy(path + dir, "../../modelDescription.xml");
     readGuid(fopen(path, "rb"));
+    path[dir] = '\0';
+    if ((problem = pythonEnsure(path, python, sizeof(python)))) return problem;
     strcpy(path + dir, INNER_NAME);
     /* RTLD_LOCAL keeps the inner library's fmi2 names out of the global scope. (RTLD_DEEPBIND
        would also bind its own calls to itself, but it gives it a lookup order of its own for
        libstdc++ and malloc, a known source of heap corruption.) */
     innerLib = loadShared(path);
     if (!innerLib) {
-        /* the usual cause in a non-Python host: no libpython in the process */
         static char reason[MAX_PATH_BYTES + 256];
-        snprintf(reason, sizeof(reason), "%s (a host that is not Python must have libpython loaded "
-                 "first, e.g. LD_PRELOAD=libpython3.11.so.1.0)", dlerror());
+        snprintf(reason, sizeof(reason), "%s", dlerror());
         return reason;
     }
 #endif
@@ -230,7 +251,7 @@ static int categoryEnabled(const Layer *l, fmi2String category) {
 static void emit(const fmi2CallbackFunctions *functions, fmi2String instanceName, fmi2Status status,
                  fmi2String category, const char *text) {
     if (!functions->logger) return;
-    char escaped[2 * MAX_MESSAGE];
+    char escaped[4 * MAX_MESSAGE];
     size_t j = 0;
     for (size_t i = 0; text[i] && j + 2 < sizeof(escaped); i++) {
         if (text[i] == '%') escaped[j++] = '%';
@@ -328,11 +349,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     if (!functions) return NULL;
     const char *name = instanceName ? instanceName : "";
+    LOCK();
     const char *problem = loadInner();
-    char loading[MAX_MESSAGE];
+    UNLOCK();
+    char failure[2 * MAX_MESSAGE];
     if (problem) {
-        snprintf(loading, sizeof(loading), "cannot load the Python FMU library: %s", problem);
-        problem = loading;
+        snprintf(failure, sizeof(failure), "cannot load the Python FMU library: %s", problem);
+        problem = failure;
     }
     if (!problem && !instanceName) problem = "instanceName is NULL; it must be a string";
     if (!problem && fmuType != fmi2CoSimulation)
@@ -341,11 +364,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         problem = "the GUID is not this FMU's: the importer read the modelDescription.xml of another build "
                   "of the FMU; import the FMU again";
     if (problem) {
-        char text[MAX_MESSAGE];
+        char text[2 * MAX_MESSAGE + 512];
         snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: %s (GUID given: %s, this FMU's: %s)", modelIdentifier,
                  name, problem, fmuGUID ? fmuGUID : "NULL", guid[0] ? guid : "unknown");
         emit(functions, name, fmi2Error, "logStatusError", text);
         return NULL;
+    }
+    if (loggingOn) {
+        char text[MAX_MESSAGE];
+        snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: runs in %s", modelIdentifier, name, python);
+        emit(functions, name, fmi2OK, "logAll", text);
     }
     Layer *l = (Layer *)calloc(1, sizeof(Layer));
     if (!l) return NULL;
