@@ -41,20 +41,32 @@ class Controller(model.Model):
         super().__init__(**kwargs)
         self.start()
 
+    # The rate estimator takes a sample whenever the outputs are computed, and a sample becomes
+    # final once time has moved on. So it differentiates the positions of successive instants
+    # whatever the importer's schedule: read at a point and then stepped (crane-cosim's
+    # Gauss-Seidel), or stepped with the inputs of the step's end and then read (a sequential
+    # container, or one set before each step and read after it, Jacobi).
     def start(self):
-        self.previous = None  # (x, theta, x_dot estimate, theta_dot estimate, step) at the last step
+        self.sample = None    # (x, theta, x_dot estimate, theta_dot estimate) at the current time
+        self.age = 0.0        # [s] stepped since that sample was taken
+        self.previous = None  # the last final sample, and the time h [s] from it to now
         self.rates = (0.0, 0.0)
 
     def resultant_force(self, e_x, theta, x_dot, theta_dot):
         raise NotImplementedError
 
     def estimated_rates(self):
-        """(x_dot, theta_dot) from the position samples, zero until two samples exist."""
-        if self.previous is None:
-            return 0.0, 0.0
-        x, theta, x_dot, theta_dot, h = self.previous
-        return (filtered_difference(self.x, x, x_dot, h, self.f_c),
-                filtered_difference(self.theta, theta, theta_dot, h, self.f_c))
+        """(x_dot, theta_dot) from the position samples, zero until two instants have a sample."""
+        if self.sample is not None and self.age > 0.0:
+            self.previous = (*self.sample, self.age)
+            self.age = 0.0
+        rates = (0.0, 0.0)
+        if self.previous is not None:
+            x, theta, x_dot, theta_dot, h = self.previous
+            rates = (filtered_difference(self.x, x, x_dot, h, self.f_c),
+                     filtered_difference(self.theta, theta, theta_dot, h, self.f_c))
+        self.sample = (self.x, self.theta, *rates)
+        return rates
 
     def compute_outputs(self):
         self.rates = self.estimated_rates() if self.estimate_rates else (self.x_dot, self.theta_dot)
@@ -68,5 +80,4 @@ class Controller(model.Model):
                         "these inputs are far outside any crane's range")
 
     def step(self, current_time, step_size):
-        self.refresh()  # the rates at this sample, from the inputs set for it
-        self.previous = (self.x, self.theta, *self.rates, step_size)
+        self.age += step_size

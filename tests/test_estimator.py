@@ -87,3 +87,42 @@ def test_theta_dist_displaces_the_load(fmus):
         runs.append(plant.get("x", "x_dot", "theta", "theta_dot"))
         plant.free()
     assert runs[0] == pytest.approx(runs[1], abs=1e-12)
+
+
+def test_the_estimate_does_not_depend_on_the_importers_schedule(fmus):
+    """Two schedules give the controller the same position samples at the same instants: read at
+    t_k with x(t_k) set, then step (crane-cosim's Gauss-Seidel), or x(t_(k+1)) set at t_k, step,
+    and read at t_(k+1) (a sequential container). Both give bit for bit the force of a plain
+    loop over the filtered difference and the law."""
+    from crane.laws import actuator_force, proposed_force
+    samples = [(0.3 * (1 - math.cos(0.9 * k * H)), 0.05 * math.sin(2.1 * k * H)) for k in range(401)]
+    p, controller_values = parameters.TESTBED, parameters.PROPOSED_TESTBED_GAINS
+    expected, previous = [], None
+    for x, theta in samples:
+        rates = (0.0, 0.0) if previous is None else tuple(
+            filtered_difference(now, before, rate, H, 20.0) for now, before, rate in zip((x, theta), previous[:2], previous[2:]))
+        F = proposed_force(x - 0.6, theta, *rates, controller_values["k_p"], controller_values["alpha"],
+                           controller_values["kappa"], p["M"], p["m"], p["l"], p["g"])
+        expected.append(actuator_force(F, rates[0], True, p["F_r0"], p["epsilon"], p["k_r"]))
+        previous = (x, theta, *rates)
+    runs = []
+    for read_before_step in (True, False):
+        controller = Instance(fmus["CraneController"])
+        controller.initialize(estimate_rates=True, **controller_values)
+        controller.set(x=samples[0][0], theta=samples[0][1])
+        forces = [controller.get("F_a")]
+        for k in range(400):
+            if read_before_step and k > 0:
+                controller.set(x=samples[k][0], theta=samples[k][1])
+                forces.append(controller.get("F_a"))
+            if not read_before_step:
+                controller.set(x=samples[k + 1][0], theta=samples[k + 1][1])
+            controller.slave.doStep(k * H, H)
+            if not read_before_step:
+                forces.append(controller.get("F_a"))
+        if read_before_step:
+            controller.set(x=samples[400][0], theta=samples[400][1])
+            forces.append(controller.get("F_a"))
+        controller.free()
+        runs.append(forces)
+    assert runs[0] == runs[1] == expected
