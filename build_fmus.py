@@ -1,8 +1,9 @@
 """Build the project's FMUs: ``python build_fmus.py [--out DIR]``.
 
-CranePlant (fmu_plant/), CraneController and EnergyController (fmu_controller/) and the
-hardware-in-the-loop bridge CraneTestbed (fmu_testbed/), each an FMI 2.0 co-simulation FMU made
-with pythonfmu, written to build/fmus/ by default.
+CranePlant (fmu_plant/), CraneController and EnergyController (fmu_controller/), the
+hardware-in-the-loop bridge CraneTestbed (fmu_testbed/) and the blocks a closed loop packed as
+one FMU is assembled from (fmu_blocks/: Trajectory44, SwingDisturbance, LinearTransformation),
+each an FMI 2.0 co-simulation FMU made with pythonfmu, written to build/fmus/ by default.
 """
 import argparse
 import sys
@@ -17,12 +18,21 @@ MODELS = {
     "CraneController": "fmu_controller.crane_controller",
     "EnergyController": "fmu_controller.energy_controller",
     "CraneTestbed": "fmu_testbed.crane_testbed",
+    "Trajectory44": "fmu_blocks.signals",
+    "SwingDisturbance": "fmu_blocks.signals",
+    "LinearTransformation": "fmu_blocks.transformation",
 }
-#: models that need a testbed to run, so have no cross-check files of their own
-NEEDS_TESTBED = {"CraneTestbed"}
+#: models without cross-check files of their own, and why
+NO_CROSS_CHECK = {
+    "CraneTestbed": "it needs a testbed to run",
+    "Trajectory44": "a block of the closed-loop FMU (crane-cosim export-fmu)",
+    "SwingDisturbance": "a block of the closed-loop FMU (crane-cosim export-fmu)",
+    "LinearTransformation": "a block of the closed-loop FMU (crane-cosim export-fmu)",
+}
 DEFAULT_OUT = PROJECT_ROOT / "build" / "fmus"
 READMES = (PROJECT_ROOT / "fmu_plant" / "README.md", PROJECT_ROOT / "fmu_controller" / "README.md",
-           PROJECT_ROOT / "fmu_testbed" / "README.md", PROJECT_ROOT / "docs" / "importing.md")
+           PROJECT_ROOT / "fmu_testbed" / "README.md", PROJECT_ROOT / "fmu_blocks" / "README.md",
+           PROJECT_ROOT / "docs" / "importing.md")
 
 
 def build_all(out_dir=DEFAULT_OUT, models=tuple(MODELS), log=print):
@@ -76,8 +86,8 @@ def write_cross_check(out_dir, paths, log=print):
     from fmu_framework import cross_check
     from fmu_framework.build import project_version
     for name, path in paths.items():
-        if name in NEEDS_TESTBED:
-            log(f"cross-check files of {name}: none, it needs a testbed to run")
+        if name in NO_CROSS_CHECK:
+            log(f"cross-check files of {name}: none, {NO_CROSS_CHECK[name]}")
             continue
         folder = cross_check.write(path, out_dir, project_version(), cross_check_inputs(name), 10.0, 0.005)
         log(f"cross-check files of {name}: {folder}")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import build_fmus
 
-_SOURCES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "testbed")
+_SOURCES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "fmu_blocks", "testbed")
 
 
 def _newest_source():

@@ -50,7 +50,8 @@ PYTHONFMU_BINARIES = Path(pythonfmu.__file__).resolve().parent / "resources" / "
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 
 #: the project's packages, whose absolute imports are made relative when packed
-PROJECT_PACKAGES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "testbed", "pythonfmu")
+PROJECT_PACKAGES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "fmu_blocks", "testbed",
+                    "pythonfmu")
 #: what a model package needs beyond crane/ and the framework: package -> [(package, modules)]
 EXTRA_SOURCES = {"fmu_testbed": [("testbed", ("__init__.py", "protocol.py"))]}
 #: the runtime part of the framework and of pythonfmu (build-time modules stay out of FMUs)

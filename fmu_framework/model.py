@@ -43,6 +43,14 @@ class Model(Fmi2Slave):
     STEP_SIZE = 0.005  # the paper's control period [s], the DefaultExperiment's step
     STOP_TIME = 20.0   # the paper's run length [s]
 
+    def __init_subclass__(cls, **kwargs):
+        """A variable is an attribute of the instance: its name must not hide a method."""
+        super().__init_subclass__(**kwargs)
+        for variable in cls.VARIABLES:
+            if callable(getattr(cls, variable.name, None)):
+                raise TypeError(f"{cls.__name__}: variable {variable.name!r} would hide the method "
+                                f"{cls.__name__}.{variable.name}; name it otherwise")
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=self.STOP_TIME,

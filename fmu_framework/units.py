@@ -19,6 +19,7 @@ UNITS = {
     "N.s/m": ({"kg": 1, "s": -1}, ()),
     "N.s2/m2": ({"kg": 1, "m": -1}, ()),
     "kg2/s": ({"kg": 2, "s": -1}, ()),
+    "1/s3": ({"s": -3}, ()),
 }
 
 #: the display unit a tool should show by default, where SI is awkward to read

@@ -5,6 +5,7 @@ import math
 import pytest
 from fmpy import read_model_description
 
+import build_fmus
 from fmi_instance import DISCARD, ERROR, OK, Instance
 
 
@@ -42,7 +43,7 @@ def test_plant_refuses_a_bad_parameter(plant, name, value, allowed):
     assert plant.call("doStep", 0.0, 0.005)[0] == OK
 
 
-MODELS = ("CranePlant", "CraneController", "EnergyController", "CraneTestbed")
+MODELS = tuple(build_fmus.MODELS)
 
 
 def _settable(fmu):

@@ -9,7 +9,11 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-MODELS = ("CranePlant", "CraneController", "EnergyController", "CraneTestbed")
+import build_fmus
+
+MODELS = tuple(build_fmus.MODELS)
+#: the models whose outputs depend directly on their inputs
+FEED_THROUGH = ("CraneController", "EnergyController", "LinearTransformation")
 
 
 def _xml(path):
@@ -38,9 +42,11 @@ def test_every_real_has_an_si_unit_and_angles_show_degrees(fmus, model):
         assert scalar.get("description"), scalar.get("name")
         if real.get("unit") == "rad":
             assert real.get("displayUnit") == "deg"
-    degree = units["rad"].find("DisplayUnit")
-    assert degree.get("name") == "deg" and float(degree.get("factor")) == pytest.approx(180 / math.pi)
-    assert units["N"].find("BaseUnit").attrib == {"kg": "1", "m": "1", "s": "-2"}
+    if "rad" in units:
+        degree = units["rad"].find("DisplayUnit")
+        assert degree.get("name") == "deg" and float(degree.get("factor")) == pytest.approx(180 / math.pi)
+    if "N" in units:
+        assert units["N"].find("BaseUnit").attrib == {"kg": "1", "m": "1", "s": "-2"}
 
 
 def test_fmpy_info_shows_a_unit_for_every_port(fmus):
@@ -75,8 +81,9 @@ def test_structure_and_default_experiment(fmus, model):
     inputs = {v.name for v in description.modelVariables if v.causality == "input"}
     for unknown in description.outputs:
         names = {v.name for v in unknown.dependencies}
-        # controllers feed their inputs through; a plant's outputs are states (no feed-through)
-        assert names == (inputs if model.endswith("Controller") else set())
+        # controllers and the transformation feed their inputs through; a plant's outputs are
+        # states, a signal's a function of time (no feed-through)
+        assert names == (inputs if model in FEED_THROUGH else set())
 
 
 def test_saturation_is_an_enumeration(fmus):
