@@ -19,7 +19,9 @@ def _load_system(args):
     if not args.scenario:
         raise ConfigurationError(["name a SCENARIO (crane-cosim list) or --system FILE.ssp"])
     system = scenario.load(args.scenario, project_fmus.resolve)
-    return system, scenario.SCENARIOS
+    # a signal's relative CSV file is found beside the scenario file that names it
+    path = Path(args.scenario)
+    return system, path.parent if path.suffix == ".toml" else scenario.SCENARIOS
 
 
 def _pairs(option, values):
@@ -96,6 +98,17 @@ def command_export_ssp(args):
     _apply_overrides(system, args, base_dir)
     path = ssp.write(Master(system, base_dir=base_dir), args.output)
     print(f"{system.name}: wrote {path}")
+    return 0
+
+
+def command_export_fmu(args):
+    from . import container
+    from .master import Master
+    container.check_output(args.output, args.force)  # before anything is built or written
+    system, base_dir = _load_system(args)
+    _apply_overrides(system, args, base_dir)
+    path = container.export(Master(system, base_dir=base_dir), args.output, args.algorithm, args.force)
+    print(f"{system.name}: wrote {path} ({args.algorithm}, step {system.step:g} s, stop time {system.stop_time:g} s)")
     return 0
 
 
@@ -196,6 +209,16 @@ def _study_options(parser):
     parser.add_argument("--stop-time", type=float, metavar="T", help="stop time of every run [s]")
 
 
+def _override_options(parser):
+    """The options that change a system before it runs or is exported."""
+    parser.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a start value")
+    parser.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
+    parser.add_argument("--map", action="append", metavar="[COMPONENT=]MAP.json",
+                        help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
+    parser.add_argument("--stop-time", type=float, metavar="T", help="stop time [s]")
+    parser.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="crane-cosim", description="Co-simulation of the gantry crane FMUs.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -204,12 +227,7 @@ def main(argv=None):
     run.add_argument("scenario", nargs="?", help="a scenario name (see 'list') or a scenario .toml file")
     run.add_argument("--system", help="an SSP system (.ssp archive or .ssd file) instead of a scenario")
     run.add_argument("--out", type=Path, help="output folder (default: results/SCENARIO)")
-    run.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a start value")
-    run.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
-    run.add_argument("--map", action="append", metavar="[COMPONENT=]MAP.json",
-                     help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
-    run.add_argument("--stop-time", type=float, metavar="T", help="stop time [s]")
-    run.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
+    _override_options(run)
     run.add_argument("--output-interval", type=float, metavar="DT",
                      help="time between recorded rows [s], a multiple of the step (default: every step)")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
@@ -221,14 +239,18 @@ def main(argv=None):
     export.add_argument("scenario", nargs="?", help="a scenario name or .toml file")
     export.add_argument("output", type=Path, help="OUT.ssp (FMUs inside) or OUT.ssd")
     export.add_argument("--system", help=argparse.SUPPRESS)
-    export.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a start value")
-    export.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
-    export.add_argument("--map", action="append", metavar="[COMPONENT=]MAP.json",
-                     help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
-    export.add_argument("--stop-time", type=float, metavar="T")
-    export.add_argument("--step", type=float, metavar="H")
+    _override_options(export)
     export.add_argument("--output-interval", type=float, metavar="DT")
     export.set_defaults(handler=command_export_ssp)
+    packed = commands.add_parser("export-fmu", help="write a scenario's closed loop as one FMI 2.0 co-simulation FMU")
+    packed.add_argument("scenario", nargs="?", help="a scenario name or .toml file")
+    packed.add_argument("output", type=Path, help="OUT.fmu")
+    packed.add_argument("--system", help="an SSP system (.ssp archive or .ssd file) instead of a scenario")
+    _override_options(packed)
+    packed.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
+                        help="the schedule inside: sequential, equal to run's gauss-seidel (default), or jacobi")
+    packed.add_argument("--force", action="store_true", help="overwrite OUT.fmu if it exists")
+    packed.set_defaults(handler=command_export_fmu, output_interval=None)
     report = commands.add_parser("report", help="run every scenario and write a Markdown report with figures")
     report.add_argument("--out", type=Path, help="output folder (default: results/report)")
     report.set_defaults(handler=command_report)

@@ -37,6 +37,7 @@ from . import scratch
 from . import signals as signal_sources
 from .exchange import CallFailed, Exchange
 from .system import ConfigurationError, Connection, parse_xml
+from .units import BASE
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 OVERRUN_ACTIONS = ("warn", "abort")
@@ -92,9 +93,6 @@ class Port:
 
     def from_fmu(self, value):
         return (value - self.shift) / self.scale
-
-
-_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 @dataclass
@@ -157,7 +155,7 @@ def _load(component):
         base = getattr(definition, "baseUnit", None)
         factor = float(getattr(base, "factor", 1.0) or 1.0) if base is not None else 1.0
         offset = float(getattr(base, "offset", 0.0) or 0.0) if base is not None else 0.0
-        dimension = tuple(int(getattr(base, k, 0) or 0) for k in _BASE) if base is not None else None
+        dimension = tuple(int(getattr(base, k, 0) or 0) for k in BASE) if base is not None else None
         map_factor, map_offset = (target.factor, target.offset) if target else (1.0, 0.0)
         if variable.type != "Real":
             factor, offset, map_factor, map_offset = 1.0, 0.0, 1.0, 0.0

@@ -40,6 +40,57 @@ def plant(fmus):
 
 
 @pytest.fixture(scope="session")
+def c_host(tmp_path_factory):
+    """tests/c_importer/host.c compiled: an FMI host in C with no Python in its process."""
+    import shutil
+    import subprocess
+
+    import fmpy
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    assert compiler, "the tests need the system C compiler (cc)"
+    path = tmp_path_factory.mktemp("host") / "host"
+    subprocess.run([compiler, "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", path,
+                    Path(__file__).resolve().parent / "c_importer" / "host.c", "-ldl", "-lpthread"], check=True)
+    return path
+
+
+def c_host_environment(**extra):
+    """The C host's environment: nothing preloaded and no Python path of ours; ``extra`` adds
+    variables (None removes one)."""
+    drop = {"LD_PRELOAD", "PYTHONHOME", "PYTHONPATH"}
+    environment = {k: v for k, v in os.environ.items() if k not in drop}
+    environment.update(extra)
+    return {k: v for k, v in environment.items() if v is not None}
+
+
+#: the vendor plant of the swap-in tests: a crane in C with names and units of its own
+VENDOR = Path(__file__).resolve().parent / "vendor_plant"
+
+
+@pytest.fixture(scope="session")
+def vendor_fmu(tmp_path_factory):
+    """tests/vendor_plant/ as an FMU (linux64), compiled here with the system C compiler."""
+    import shutil
+    import subprocess
+    import zipfile
+
+    import fmpy
+    from fmpy.validation import validate_fmu
+    folder = tmp_path_factory.mktemp("vendor")
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    assert compiler, "the tests need the system C compiler (cc)"
+    library = folder / "VendorCrane.so"
+    subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    "-o", library, VENDOR / "vendor_plant.c", "-lm"], check=True)
+    fmu = folder / "VendorCrane.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.write(VENDOR / "modelDescription.xml", "modelDescription.xml")
+        archive.write(library, "binaries/linux64/VendorCrane.so")
+    assert validate_fmu(str(fmu)) == []
+    return fmu
+
+
+@pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     """{model identifier: path} of freshly built FMUs."""
     return build_fmus.build_all(tmp_path_factory.mktemp("fmus"), log=lambda line: None)

@@ -1,5 +1,8 @@
-"""Run an SSP system in libcosim (libcosimpy) at 5 ms and print the samples of the named
-variables as JSON: python libcosim_run.py SYSTEM.ssp STOP_TIME component.variable ...
+"""Run an SSP system, or one FMU as the only slave, in libcosim (libcosimpy) at 5 ms and print
+the samples of the named variables as JSON:
+
+    python libcosim_run.py SYSTEM.ssp STOP_TIME component.variable ...
+    python libcosim_run.py CLOSED_LOOP.fmu STOP_TIME system.variable ...   (the slave is "system")
 
 "seconds" holds the wall time of the setup (reading the SSP, loading and instantiating the FMUs)
 and of the simulation, for the benchmark."""
@@ -11,9 +14,14 @@ from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimEnums import CosimVariableType
 from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
+from libcosimpy.CosimSlave import CosimLocalSlave
 log_output_level(CosimLogLevel.ERROR)
 started = time.perf_counter()
-ex = CosimExecution.from_ssp_file(sys.argv[1], step_size=5_000_000)
+if sys.argv[1].endswith(".fmu"):
+    ex = CosimExecution.from_step_size(step_size=5_000_000)
+    ex.add_local_slave(CosimLocalSlave(fmu_path=sys.argv[1], instance_name="system"))
+else:
+    ex = CosimExecution.from_ssp_file(sys.argv[1], step_size=5_000_000)
 obs = CosimObserver.create_time_series(buffer_size=5000)
 ex.add_observer(obs)
 refs = {}

@@ -10,44 +10,31 @@ import subprocess
 import sys
 from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 
+from conftest import c_host_environment
 from cosim_helpers import cosim
 
-HERE = Path(__file__).resolve().parent / "c_importer"
 NAMES = ("x", "x_dot", "theta", "theta_dot")
 #: the variable a user names a Python with (docs/importing.md)
 VARIABLE = "GANTRY_CRANE_FMUS_PYTHON"
 
 
 def _environment(**extra):
-    """The host's environment: nothing preloaded, no Python named, no Python path of ours."""
-    drop = {"LD_PRELOAD", VARIABLE, "PYTHONHOME", "PYTHONPATH"}
-    return {**{k: v for k, v in os.environ.items() if k not in drop}, **extra}
+    return c_host_environment(**{VARIABLE: None, **extra})
 
 
 @pytest.fixture(scope="module")
-def host(tmp_path_factory):
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    assert compiler, "the tests need the system C compiler (cc)"
-    path = tmp_path_factory.mktemp("host") / "host"
-    subprocess.run([compiler, "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", path,
-                    HERE / "host.c", "-ldl", "-lpthread"], check=True)
-    return path
-
-
-@pytest.fixture(scope="module")
-def loop(fmus, host):
+def loop(fmus, c_host):
     """``loop(*options, plant_dir=..., env=...)``: runs host.c's E1 loop; returns the process."""
     folders = {model: extract(fmus[model]) for model in ("CranePlant", "CraneController")}
     descriptions = {model: read_model_description(fmus[model]) for model in folders}
     plant, controller = ({v.name: v.valueReference for v in descriptions[m].modelVariables} for m in folders)
 
     def run(*options, plant_dir=None, env=None, steps=4000):
-        arguments = [host, "loop", *options, str(steps), "0.005",
+        arguments = [c_host, "loop", *options, str(steps), "0.005",
                      plant_dir or folders["CranePlant"], "CranePlant", descriptions["CranePlant"].guid,
                      folders["CraneController"], "CraneController", descriptions["CraneController"].guid,
                      *(str(plant[n]) for n in NAMES), *(str(controller[n]) for n in NAMES),
@@ -187,7 +174,7 @@ def test_another_python_named_by_the_variable(loop, master_e1, minor):
     assert f"runs in {VARIABLE}={library}: Python 3.{minor}." in done.stderr
 
 
-def test_instantiate_and_free_100_times_in_a_c_host(fmus, host, tmp_path):
+def test_instantiate_and_free_100_times_in_a_c_host(fmus, c_host, tmp_path):
     """Resident memory over 100 cycles of instantiate, initialize, 10 steps, terminate, free.
     pythonfmu 0.7 itself leaks about 1.4 KiB of Python objects per instantiation (its class search
     never releases the list and the strings it makes of the class's MRO: 18 objects per
@@ -197,7 +184,7 @@ def test_instantiate_and_free_100_times_in_a_c_host(fmus, host, tmp_path):
     the bound of 8 KiB per cycle after the first 20 cycles."""
     folder = extract(fmus["CranePlant"])
     guid = read_model_description(fmus["CranePlant"]).guid
-    done = subprocess.run([host, "cycles", "100", "10", folder, "CranePlant", guid], capture_output=True, text=True,
+    done = subprocess.run([c_host, "cycles", "100", "10", folder, "CranePlant", guid], capture_output=True, text=True,
                           env=_environment())
     assert done.returncode == 0, done.stderr[-2000:]
     resident = np.loadtxt(done.stdout.splitlines()[1:], delimiter=",")[:, 1]

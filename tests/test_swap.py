@@ -1,35 +1,13 @@
 """Swapping the plant for a vendor FMU not made with pythonfmu: a crane plant in C with names
 and units of its own (mm, deg, a positive drag), compiled here with the system C compiler."""
 import json
-import shutil
-import subprocess
 import zipfile
-from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
-from fmpy.validation import validate_fmu
 
+from conftest import VENDOR as HERE
 from cosim_helpers import cosim, results
-
-HERE = Path(__file__).resolve().parent / "vendor_plant"
-
-
-@pytest.fixture(scope="module")
-def vendor_fmu(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("vendor")
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    assert compiler, "the tests need the system C compiler (cc)"
-    library = folder / "VendorCrane.so"
-    subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
-                    "-o", library, HERE / "vendor_plant.c", "-lm"], check=True)
-    fmu = folder / "VendorCrane.fmu"
-    with zipfile.ZipFile(fmu, "w") as archive:
-        archive.write(HERE / "modelDescription.xml", "modelDescription.xml")
-        archive.write(library, "binaries/linux64/VendorCrane.so")
-    assert validate_fmu(str(fmu)) == []
-    return fmu
 
 
 def _map(tmp_path, change):
