@@ -174,20 +174,24 @@ def test_another_python_named_by_the_variable(loop, master_e1, minor):
     assert f"runs in {VARIABLE}={library}: Python 3.{minor}." in done.stderr
 
 
-def test_instantiate_and_free_100_times_in_a_c_host(fmus, c_host, tmp_path):
-    """Resident memory over 100 cycles of instantiate, initialize, 10 steps, terminate, free.
-    pythonfmu 0.7 itself leaks about 1.4 KiB of Python objects per instantiation (its class search
-    never releases the list and the strings it makes of the class's MRO: 18 objects per
-    fmi2Instantiate under tracemalloc), which with the allocator's rounding shows as 3 to 4 KiB
-    per cycle here. What the FMU adds per instance
-    beyond that, a second interpreter, a library loaded again (100 KiB and more each), fails
-    the bound of 8 KiB per cycle after the first 20 cycles."""
-    folder = extract(fmus["CranePlant"])
-    guid = read_model_description(fmus["CranePlant"]).guid
-    done = subprocess.run([c_host, "cycles", "100", "10", folder, "CranePlant", guid], capture_output=True, text=True,
-                          env=_environment())
+def _growth_per_cycle(c_host, fmu, model):
+    """Resident memory growth [KiB] per cycle from cycle 20 to 100 of instantiate, initialize,
+    10 steps, terminate and free in the C host."""
+    done = subprocess.run([c_host, "cycles", "100", "10", extract(fmu), model, read_model_description(fmu).guid],
+                          capture_output=True, text=True, env=_environment())
     assert done.returncode == 0, done.stderr[-2000:]
     resident = np.loadtxt(done.stdout.splitlines()[1:], delimiter=",")[:, 1]
     assert len(resident) == 100
-    growth = (resident[-1] - resident[19]) / 80
-    assert growth < 8.0, f"{growth:.1f} KiB per cycle"
+    return (resident[-1] - resident[19]) / 80
+
+
+def test_instantiate_and_free_100_times_in_a_c_host(fmus, vendor_fmu, c_host):
+    """The C host itself stays flat: 100 cycles of the vendor plant (C, no Python) add nothing
+    after warm-up. pythonfmu 0.7 keeps about 1.4 KiB of Python objects per instantiation (its
+    class search never releases the list and the strings it makes of the class's MRO: 18 objects
+    per fmi2Instantiate under tracemalloc), which with the allocator's rounding shows as 3 to 4
+    KiB per cycle. What the FMU would add per instance beyond that, a second interpreter, a
+    library loaded again (100 KiB and more each), fails the bound of 8 KiB per cycle."""
+    assert _growth_per_cycle(c_host, vendor_fmu, "VendorCrane") < 0.5
+    for model in ("CranePlant", "CraneController"):
+        assert _growth_per_cycle(c_host, fmus[model], model) < 8.0, model
