@@ -74,14 +74,29 @@ def command_list(args):
     return 0
 
 
+def _real_time(args):
+    """The real-time settings of ``run`` (False without --real-time); its options need it."""
+    from .realtime import RealTime
+    given = [option for option, value in (("--on-overrun", args.on_overrun), ("--priority", args.priority),
+                                          ("--cpu", args.cpu), ("--lock-memory", args.lock_memory))
+             if value is not None and value is not False]
+    if not args.real_time:
+        if given:
+            raise ConfigurationError([f"{', '.join(given)}: only with --real-time"])
+        return False
+    return RealTime(on_overrun=args.on_overrun or "warn", priority=args.priority, cpu=args.cpu,
+                    lock_memory=args.lock_memory)
+
+
 def command_run(args):
+    real_time = _real_time(args)
     system, base_dir = _load_system(args)
     _apply_overrides(system, args, base_dir)
     out = args.out or RESULTS / system.name
     print(f"{system.name}: {system.description}")
 
     summary = runner.run(system, out, args.algorithm, base_dir, progress=_progress if sys.stderr.isatty() else None,
-                         real_time=args.real_time, on_overrun=args.on_overrun)
+                         real_time=real_time)
     if sys.stderr.isatty():
         print("\r" + " " * 12 + "\r", end="", file=sys.stderr)
     if summary:
@@ -232,8 +247,13 @@ def main(argv=None):
                      help="time between recorded rows [s], a multiple of the step (default: every step)")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--real-time", action="store_true", help="pace every step to the wall clock (hardware in the loop)")
-    run.add_argument("--on-overrun", choices=("warn", "abort"), default="warn",
-                     help="in real time, what a step that starts late does (default %(default)s)")
+    run.add_argument("--on-overrun", choices=("warn", "abort"),
+                     help="in real time, what a step that starts late does (default warn)")
+    run.add_argument("--priority", action="store_true",
+                     help="in real time, run the loop in the real-time scheduling class (docs/real-time.md)")
+    run.add_argument("--cpu", type=int, metavar="N", help="in real time, pin the run to core N (docs/real-time.md)")
+    run.add_argument("--lock-memory", action="store_true",
+                     help="in real time, lock the process's memory after set-up (docs/real-time.md)")
     run.set_defaults(handler=command_run)
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP system (.ssp archive or .ssd)")
     export.add_argument("scenario", nargs="?", help="a scenario name or .toml file")

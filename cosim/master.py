@@ -19,12 +19,9 @@ The master knows nothing about what it simulates; the system (``cosim.system``) 
 their parameters, the connections and the input signals.
 """
 import difflib
-import gc
 import math
 import signal
-import sys
 import threading
-import time as wall
 import zipfile
 from dataclasses import dataclass, field
 
@@ -35,17 +32,12 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 
 from . import scratch
 from . import signals as signal_sources
+from .realtime import Late, Pacer, RealTime
 from .exchange import CallFailed, Exchange
 from .system import ConfigurationError, Connection, parse_xml
 from .units import BASE
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
-OVERRUN_ACTIONS = ("warn", "abort")
-#: a point is an overrun when its exchange starts more than this share of a step after its
-#: deadline: closer to the next deadline than to its own. Smaller lateness is jitter, reported
-#: as the 99th percentile and the maximum.
-OVERRUN_TOLERANCE = 0.5
-SPIN = 0.0005  # [s] of each wait spent spinning rather than sleeping
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 #: what a user can do about a call that failed with each status
 _WHAT_TO_DO = {
@@ -232,24 +224,22 @@ class Master:
         "gauss-seidel" (default) or "jacobi".
     base_dir : path
         Folder that relative signal files are found in.
-    real_time : bool
-        Pace each communication point to the wall clock (a monotonic clock; sleep until the
-        point's deadline) and record its lateness, for a hardware-in-the-loop component.
-    on_overrun : str
-        In real time, what a point that starts more than half a step after its deadline does:
-        "warn" (a line on stderr, the first time and then a count) or "abort" (the run stops).
+    real_time : bool or cosim.realtime.RealTime
+        Pace each communication point to the wall clock and record its lateness, for a
+        hardware-in-the-loop component: True for the default pacing, or a ``RealTime`` with its
+        options (what an overrun does, priority, core, locked memory; see cosim/realtime.py).
     """
 
-    def __init__(self, system, algorithm="gauss-seidel", base_dir=".", real_time=False, on_overrun="warn"):
+    def __init__(self, system, algorithm="gauss-seidel", base_dir=".", real_time=False):
         if algorithm not in ALGORITHMS:
             raise ConfigurationError([f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}"])
-        if on_overrun not in OVERRUN_ACTIONS:
-            raise ConfigurationError([f"on_overrun {on_overrun!r} is not one of {', '.join(OVERRUN_ACTIONS)}"])
+        self.pacing = RealTime() if real_time is True else (real_time or None)
+        if self.pacing is not None and self.pacing.check():
+            raise ConfigurationError(self.pacing.check())
         self.system = system
         self.algorithm = algorithm
-        self.real_time = real_time
-        self.on_overrun = on_overrun
-        self.lateness = []  # [s] per communication point, in real time
+        self.real_time = self.pacing is not None
+        self.pacer = None  # the run's Pacer, in real time
         self.units = {}
         self.connections = []
         self.sources = {}   # signal name -> callable of t
@@ -487,14 +477,17 @@ class Master:
             columns = self.columns()
             gauss_seidel = self.algorithm == "gauss-seidel"
             if self.real_time:
-                gc.disable()  # no collector pauses inside the paced loop; re-enabled below
-            start = wall.monotonic()
+                self.pacer = Pacer(h, self.pacing)
+                self.pacer.begin()
             for k in range(steps + 1):
                 t = k * h
                 if interrupted:
                     raise KeyboardInterrupt
                 if self.real_time:
-                    values["lateness"] = self._pace(start + t, k, t, h)
+                    try:
+                        values["lateness"] = self.pacer.wait(k, t)
+                    except Late as late:
+                        raise StepFailure(str(late), late.step, late.time) from None
                 for name, source in self.sources.items():
                     values[name] = float(source(t))
                 if gauss_seidel:
@@ -521,43 +514,15 @@ class Master:
             for unit in self.units.values():
                 self._call(unit, steps, steps * h, "terminate")
         finally:
-            gc.enable()
+            if self.pacer is not None:
+                self.pacer.end()
             self._free()
             if previous_handler is not None:
                 signal.signal(signal.SIGINT, previous_handler)
 
-    def _pace(self, deadline, k, t, h):
-        """Wait for the deadline of point k; returns how late the point starts [s].
-
-        It sleeps until half a millisecond before the deadline and spins for the rest: a plain
-        sleep overshoots by up to a millisecond on a loaded machine, a fifth of a 5 ms step.
-        """
-        pause = deadline - wall.monotonic()
-        if pause > SPIN:
-            wall.sleep(pause - SPIN)
-        while wall.monotonic() < deadline:
-            pass
-        lateness = max(0.0, wall.monotonic() - deadline)
-        self.lateness.append(lateness)
-        if lateness > OVERRUN_TOLERANCE * h:
-            overruns = sum(1 for late in self.lateness if late > OVERRUN_TOLERANCE * h)
-            if self.on_overrun == "abort":
-                raise StepFailure(f"real time: point {k} (t = {t:.6g} s) started {lateness * 1000:.2f} ms after its "
-                                  f"deadline, more than {OVERRUN_TOLERANCE:.0%} of the {h * 1000:g} ms step", k, t)
-            if overruns == 1:
-                print(f"crane-cosim: real time: point {k} (t = {t:.6g} s) started {lateness * 1000:.2f} ms late; "
-                      "further overruns are counted in metrics.json", file=sys.stderr)
-        return lateness
-
     def overruns(self):
-        """Real-time figures: count of overruns, 99th percentile and maximum lateness [s]."""
-        late = sorted(self.lateness)
-        if not late:
-            return None
-        p99 = late[min(len(late) - 1, int(math.ceil(0.99 * len(late))) - 1)]
-        limit = OVERRUN_TOLERANCE * self.system.step
-        return {"overruns": sum(1 for x in late if x > limit), "lateness_p99": p99, "lateness_max": late[-1],
-                "overrun_tolerance": limit}
+        """The real-time figures of the last run (``cosim.realtime.Pacer.figures``), or None."""
+        return self.pacer.figures() if self.pacer is not None else None
 
     def _write(self, unit, values, k, t):
         try:

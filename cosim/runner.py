@@ -32,16 +32,16 @@ def versions():
     return found
 
 
-def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, command=None, real_time=False,
-        on_overrun="warn"):
+def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, command=None, real_time=False):
     """Run ``system`` and write its results into ``out_dir``; returns the metrics (or None when the
     system declares no metric roles).
 
-    Every check happens before the folder is touched, so a system that cannot run leaves
-    nothing behind. Raises ``system.ConfigurationError`` for a system that cannot run and
-    ``RunFailed`` when an FMU fails during the run (results.csv is then kept).
+    ``real_time`` is False, True (default pacing) or a ``cosim.realtime.RealTime``. Every check
+    happens before the folder is touched, so a system that cannot run leaves nothing behind.
+    Raises ``system.ConfigurationError`` for a system that cannot run and ``RunFailed`` when an
+    FMU fails during the run (results.csv is then kept).
     """
-    master = Master(system, algorithm, base_dir, real_time, on_overrun)
+    master = Master(system, algorithm, base_dir, real_time)
     roles = system.annotations.get("metrics")
     problems = metrics.check_roles(roles, master.columns()) if roles is not None else []
     if problems:
@@ -65,13 +65,14 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     results = recording.read(results_path)
     # with a coarser output the metrics are those of the recorded rows (F_a held over each interval)
     summary = metrics.from_results(results, roles, system.step * master.output_every) if roles else None
-    if real_time:
+    if master.real_time:
         summary = {**(summary or {}), "real_time": master.overruns()}
     settings = {
         "system": system.name,
         "description": system.description,
         "algorithm": algorithm,
-        "real_time": real_time,
+        "real_time": master.real_time and {key: value for key, value in vars(master.pacing).items()
+                                           if key not in ("clock", "sleep")},
         "step": system.step,
         "output_interval": system.step * master.output_every,
         "stop_time": system.stop_time,
