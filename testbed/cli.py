@@ -6,6 +6,7 @@ import math
 import signal
 import sys
 
+from cosim.realtime import cpu_problems, prepare_process
 from crane import contract, parameters
 
 from .emulator import Emulator, Faults, Settings
@@ -49,7 +50,13 @@ def main(argv=None):
     parser.add_argument("--delay", type=float, default=0.0, help="fault: delay of each answer [s]")
     parser.add_argument("--silent-after", type=int, help="fault: stop answering after this many commands")
     parser.add_argument("--seed", type=int, default=1, help="seed of noise and dropped answers")
+    parser.add_argument("--priority", action="store_true",
+                        help="serve in the real-time scheduling class SCHED_FIFO (docs/real-time.md)")
+    parser.add_argument("--cpu", type=int, metavar="N", help="pin the emulator to core N (docs/real-time.md)")
+    parser.add_argument("--lock-memory", action="store_true", help="lock the emulator's memory (docs/real-time.md)")
     args = parser.parse_args(argv)
+    if args.cpu is not None and cpu_problems(args.cpu):
+        parser.error(cpu_problems(args.cpu)[0])
     for name in ("x_resolution", "theta_resolution", "watchdog", "force_limit"):
         if not getattr(args, name) > 0:
             parser.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
@@ -79,6 +86,9 @@ def main(argv=None):
         raise SystemExit(f"crane-testbed: cannot listen on {args.host}:{args.port}: {error.strerror or error}; "
                          f"{advice}") from None
     signal.signal(signal.SIGTERM, lambda *_: emulator.stop())
+    # before serve() starts the 1 kHz thread, which inherits the scheduling class and the core
+    for warning in prepare_process(args.priority, args.cpu, args.lock_memory)[1]:
+        print(f"crane-testbed: {warning}", file=sys.stderr, flush=True)
     print(f"crane-testbed: {args.clock} emulator listening on {emulator.address[0]}:{emulator.address[1]}", flush=True)
     try:
         emulator.serve()

@@ -13,13 +13,21 @@ Two clocks:
   command on, a silence of ``watchdog`` seconds sets the force to zero and raises WATCHDOG until
   the next valid command.
 
+One thread does everything: it waits (select) for a datagram until the next tick of the 1 kHz
+clock or the next delayed answer is due, and handles each in turn. With the integration in a
+thread of its own, an answer had to wait for that thread to hand over Python's lock: up to 14 ms
+on an idle machine and 100 ms with the real-time scheduling class (bench/hil.py measured it;
+docs/real-time.md).
+
 The drive, as a real one, delivers at most ``force_limit`` newtons: a command beyond it is
 clipped (and counted), so that no command can make the crane's integration fail.
 """
 import gc
+import heapq
 import logging
 import math
 import random
+import select
 import socket
 import threading
 import time
@@ -75,7 +83,7 @@ class Emulator:
         self.random = random.Random(self.faults.seed)
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.socket.bind((host, port))
-        self.socket.settimeout(0.01)
+        self.socket.setblocking(False)
         self.address = self.socket.getsockname()
         self.peer = peer  # only datagrams from this address are served, once known
         self.state = (0.0, 0.0, 0.0, 0.0)
@@ -87,8 +95,9 @@ class Emulator:
         self.answers = {}  # lockstep: sequence -> the STATE sent, for retries
         self.counters = {"answered": 0, "invalid": 0, "foreign": 0, "repeated": 0, "dropped_by_fault": 0,
                          "watchdog_trips": 0, "clipped": 0}
+        self.delayed = []  # (due [s, monotonic], order, data, address) of answers held back by Faults.delay
+        self._next_tick = None  # [s, monotonic] of the real-time clock's next tick
         self._stop = threading.Event()
-        self._lock = threading.Lock()
 
     def stop(self):
         self._stop.set()
@@ -115,9 +124,17 @@ class Emulator:
         if self.faults.drop and self.random.random() < self.faults.drop:
             self.counters["dropped_by_fault"] += 1
             return
+        data = protocol.encode_state(state)
         if self.faults.delay:
-            time.sleep(self.faults.delay)
-        self.socket.sendto(protocol.encode_state(state), address)
+            heapq.heappush(self.delayed, (time.monotonic() + self.faults.delay, len(self.delayed), data, address))
+            return
+        self._transmit(data, address)
+
+    def _transmit(self, data, address):
+        try:
+            self.socket.sendto(data, address)
+        except OSError as error:
+            log.warning("cannot answer %s: %s", address, error)
 
     def _drive(self, command):
         """The force the drive delivers for a command [N]."""
@@ -140,75 +157,79 @@ class Emulator:
             self.counters["invalid"] += 1
             log.debug("dropped a datagram from %s: %s", address, error)
             return
-        with self._lock:
-            self.last_command = time.monotonic()
-            self.armed = True
-            tripped = self.watchdog_tripped
-            if self.settings.clock == "lockstep":
-                if command.sequence in self.answers:
-                    self.counters["repeated"] += 1
-                    answer = self.answers[command.sequence]
-                else:
-                    self.force = self._drive(command)
-                    if command.time > self.time:
-                        self._advance(command.time - self.time, self.force)
-                    answer = self._measure(command.sequence)
-                    self.answers = {command.sequence: answer}
+        self.last_command = time.monotonic()
+        self.armed = True
+        tripped = self.watchdog_tripped
+        if self.settings.clock == "lockstep":
+            if command.sequence in self.answers:
+                self.counters["repeated"] += 1
+                answer = self.answers[command.sequence]
             else:
                 self.force = self._drive(command)
-                answer = self._measure(command.sequence)  # still flags the trip, once
-            if tripped:
-                log.info("command %d after the watchdog trip: drive enabled again", command.sequence)
-                self.watchdog_tripped = False
+                if command.time > self.time:
+                    self._advance(command.time - self.time, self.force)
+                answer = self._measure(command.sequence)
+                self.answers = {command.sequence: answer}
+        else:
+            self.force = self._drive(command)
+            answer = self._measure(command.sequence)  # still flags the trip, once
+        if tripped:
+            log.info("command %d after the watchdog trip: drive enabled again", command.sequence)
+            self.watchdog_tripped = False
         if self.faults.silent_after is not None and self.counters["answered"] >= self.faults.silent_after:
             return  # silent: commands still act, answers never leave
         self.counters["answered"] += 1
         self._send(answer, address)
 
-    def _realtime(self):
+    def _tick(self):
+        """The real-time clock: integrate one period at each tick that is due, watch the drive."""
         period = 1.0 / REALTIME_RATE
-        deadline = time.monotonic()
-        while not self._stop.is_set():
-            deadline += period
-            with self._lock:
-                silence = time.monotonic() - self.last_command
-                if self.armed and not self.watchdog_tripped and silence > self.settings.watchdog:
-                    self.watchdog_tripped = True
-                    self.counters["watchdog_trips"] += 1
-                    self.force = 0.0
-                    log.warning("watchdog: no valid command for %.1f ms (limit %.0f ms), drive force set to zero",
-                                1000 * silence, 1000 * self.settings.watchdog)
-                self._advance(period, self.force)
-            pause = deadline - time.monotonic()
-            if pause > 0:
-                time.sleep(pause)
-            else:
-                deadline = time.monotonic()  # fell behind: do not try to catch up in a burst
+        now = time.monotonic()
+        if now < self._next_tick:
+            return
+        silence = now - self.last_command
+        if self.armed and not self.watchdog_tripped and silence > self.settings.watchdog:
+            self.watchdog_tripped = True
+            self.counters["watchdog_trips"] += 1
+            self.force = 0.0
+            log.warning("watchdog: no valid command for %.1f ms (limit %.0f ms), drive force set to zero",
+                        1000 * silence, 1000 * self.settings.watchdog)
+        self._advance(period, self.force)
+        self._next_tick += period
+        if self._next_tick <= now:
+            self._next_tick = now + period  # fell behind: do not try to catch up in a burst
+
+    def _wake_up(self):
+        """[s] until the next thing that is due: a tick, a delayed answer, or a look at stop()."""
+        due = [self._next_tick] if self._next_tick is not None else []
+        due += [self.delayed[0][0]] if self.delayed else []
+        return min(0.01, max(0.0, min(due) - time.monotonic())) if due else 0.01
 
     def serve(self):
         """Answer commands until ``stop()``; in real time the crane moves meanwhile."""
-        worker = None
-        if self.settings.clock == "realtime":
+        realtime = self.settings.clock == "realtime"
+        if realtime:
             gc.disable()  # no collector pauses in the 1 kHz loop or before an answer
             self.last_command = time.monotonic()
-            worker = threading.Thread(target=self._realtime, daemon=True)
-            worker.start()
+            self._next_tick = self.last_command + 1.0 / REALTIME_RATE
         try:
             while not self._stop.is_set():
-                try:
-                    data, address = self.socket.recvfrom(2048)
-                except socket.timeout:
-                    continue
-                except OSError as error:  # e.g. an ICMP error for an earlier answer: keep serving
-                    log.debug("receive failed: %s", error)
-                    continue
-                try:
+                if select.select([self.socket], [], [], self._wake_up())[0]:
+                    try:
+                        data, address = self.socket.recvfrom(2048)
+                    except (BlockingIOError, InterruptedError):
+                        continue
+                    except OSError as error:  # e.g. an ICMP error for an earlier answer: keep serving
+                        log.debug("receive failed: %s", error)
+                        continue
                     self._handle(data, address)
-                except OSError as error:
-                    log.warning("cannot answer %s: %s", address, error)
+                if realtime:
+                    self._tick()
+                while self.delayed and self.delayed[0][0] <= time.monotonic():
+                    _, _, data, address = heapq.heappop(self.delayed)
+                    self._transmit(data, address)
         finally:
             self._stop.set()
-            if worker is not None:
-                worker.join()
+            if realtime:
                 gc.enable()
             self.socket.close()
