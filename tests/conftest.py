@@ -8,6 +8,13 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+# No test depends on how fast the machine is: hypothesis neither fails an example that takes
+# long (its default deadline is 200 ms) nor a strategy that draws slowly, on a loaded machine
+settings.register_profile("any-machine", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("any-machine")
+
 import build_fmus  # noqa: E402
 from cosim import scratch  # noqa: E402
 

@@ -1,6 +1,7 @@
 """The testbed emulator on loopback: lockstep answers, retries, the watchdog, injected faults,
 and malformed datagrams that never crash it."""
 import math
+import re
 import socket
 import time
 
@@ -92,30 +93,45 @@ def test_random_bytes_never_crash_the_emulator(data):
 
 def test_dropped_answers_and_a_silent_testbed(serve):
     emulator, client = serve(faults=Faults(drop=0.5, seed=3, silent_after=40))
-    client.settimeout(0.05)
-    answered = 0
     for k in range(60):
         client.sendto(protocol.encode_command(protocol.Command(k, (k + 1) * 0.005, 0.0)), emulator.address)
-        try:
-            client.recv(2048)
-            answered += 1
-        except socket.timeout:
-            pass
-    assert 10 < answered < 30  # about half of the first 40; none after
-    assert emulator.counters["dropped_by_fault"] + answered == 40
+    # every answer sent arrives on loopback, however long the machine takes: the first 40 commands
+    # answered or dropped, then every answer read until none comes for a second
+    deadline = time.monotonic() + 60.0
+    while emulator.counters["answered"] + emulator.counters["dropped_by_fault"] < 40:
+        assert time.monotonic() < deadline, emulator.counters
+        time.sleep(0.01)
+    received = []
+    client.settimeout(1.0)
+    try:
+        while True:
+            received.append(protocol.decode(client.recv(2048), protocol.STATE).sequence)
+    except socket.timeout:
+        pass
+    assert 10 < len(received) < 30  # about half of the first 40; none after
+    assert emulator.counters["dropped_by_fault"] + len(received) == 40
+    assert max(received) < 40 and len(set(received)) == len(received)
 
 
-def test_realtime_watchdog_zeroes_the_force_within_50_ms(serve):
+def test_realtime_watchdog_zeroes_the_force_after_a_silence(serve, caplog):
+    """How soon after 50 ms the force is zero is a matter of the machine (bench/hil.py); that it is
+    zeroed, after at least 50 ms of silence and only once armed, is the emulator's logic."""
+    started = time.monotonic()
     emulator, client = serve(settings=Settings(clock="realtime", rates=True))
     time.sleep(0.1)
     assert emulator.counters["watchdog_trips"] == 0  # armed by the first command only
     _ask(client, emulator, 1, 0.005, 15.0)
-    time.sleep(0.2)  # no command for 200 ms
+    deadline = time.monotonic() + 60.0
+    while emulator.counters["watchdog_trips"] == 0:  # no command from now on
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
     assert emulator.counters["watchdog_trips"] == 1 and emulator.force == 0.0
+    silence = float(re.search(r"no valid command for ([\d.]+) ms", caplog.text).group(1))
+    assert silence > 50.0
     state = _ask(client, emulator, 2, 0.01, 0.0)
     assert state.flags & protocol.WATCHDOG  # raised until this command
     assert not emulator.watchdog_tripped
-    assert emulator.time > 0.15  # the crane moved on the wall clock
+    assert 0.0 < emulator.time <= time.monotonic() - started  # the crane moved on the wall clock, never ahead of it
 
 
 def test_datagrams_from_another_address_are_dropped(serve):

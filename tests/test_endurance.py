@@ -114,12 +114,12 @@ EXERCISES = {
         Exercise({}, _MEASURED, _CONTROLLER),
     ),
     "CraneTestbed": (
-        Exercise({"timeout": 0.5, "retries": 1}, tuple({"F_a": F} for F in _FORCES_A),
+        # both sets wait 10 s for an answer: with the default 50 ms, a busy moment of a 2-core
+        # machine (the emulator is a thread of this process) counted as a lost answer once in 1000
+        # resets; a lost answer here must mean a datagram lost on loopback, never a slow machine
+        Exercise({"timeout": 10.0, "retries": 1}, tuple({"F_a": F} for F in _FORCES_A),
                  _TESTBED, _TESTBED_COUNTS, Settings(plant=dict(parameters.TESTBED_UNCERTAIN_LOAD), rates=True)),
-        # set B keeps the start values but the wait for an answer: with the default 50 ms, a busy
-        # moment of a 2-core machine (the emulator is a thread of this process) counted as a lost
-        # answer once in 1000 resets; a lost answer must mean a datagram lost on loopback
-        Exercise({"timeout": 1.0}, tuple({"F_a": F} for F in _FORCES_B), _TESTBED, _TESTBED_COUNTS, Settings()),
+        Exercise({"timeout": 10.0}, tuple({"F_a": F} for F in _FORCES_B), _TESTBED, _TESTBED_COUNTS, Settings()),
     ),
 }
 

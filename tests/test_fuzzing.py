@@ -4,7 +4,7 @@
 
 Each must return a valid result or refuse with its own exception, whose message says where the
 problem is (``ConfigurationError`` naming the file, ``ProtocolError`` naming the field), whatever
-the input: never another exception, never a hang (each call is limited to a few seconds), never a
+the input: never another exception, never a hang (each call is limited to a minute), never a
 file written outside the folder an archive is extracted to. The inputs are shaped like the real
 ones (JSON biased to the map keys, mutations of a valid SSD, of a valid archive and of valid
 datagrams), so that they reach the checks deep inside, which random bytes rarely do.
@@ -36,7 +36,7 @@ from cosim.system import Component, ConfigurationError, Connection, Signal, Syst
 from testbed import protocol
 from testbed.protocol import COMMAND, STATE, Command, ProtocolError, State
 
-CALL_LIMIT = 5.0  # [s] that one parse may take before it counts as a hang
+CALL_LIMIT = 60.0  # [s] that one parse may take before it counts as a hang: a guard, not a speed
 # No time limit per example (files are written), no explain phase (it reruns a failure many
 # times over, for seconds); the database stays on, so that a failure found is tried first next time.
 FUZZ = settings(deadline=None, phases=[phase for phase in Phase if phase is not Phase.explain])

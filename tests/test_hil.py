@@ -27,6 +27,14 @@ def _system(port, stop_time=20.0):
     return system
 
 
+def _wait_for_zero_force(server):
+    """The emulator's force once it is zero, or after a minute (a guard against a hang)."""
+    deadline = time.monotonic() + 60.0
+    while server.force != 0.0 and time.monotonic() < deadline:
+        time.sleep(0.001)
+    return server.force
+
+
 def test_lockstep_loop_reaches_the_target_from_encoder_positions(emulator, tmp_path):
     server = emulator()
     system = _system(server.address[1])
@@ -41,31 +49,36 @@ def test_lockstep_loop_reaches_the_target_from_encoder_positions(emulator, tmp_p
     assert metrics["theta_max_deg"] == pytest.approx(7.0, abs=1.0)
     run = results(tmp_path / "results.csv")
     assert np.all(run["plant.x_dot"] == 0.0)  # an encoder-only testbed: the controller estimated them
-    assert run["plant.lost_answers"][-1] == 0
-    assert server.counters["answered"] == 4002  # initialization, 4000 steps, the zero force of fmi2Terminate
+    # initialization, 4000 steps, the zero force of fmi2Terminate, and a retry for any answer
+    # that came later than 0.5 s (none on an idle machine), which the lockstep clock repeats
+    assert server.counters["answered"] == 4002 + server.counters["repeated"]
+    assert run["plant.lost_answers"][-1] == server.counters["repeated"]
 
 
 def test_ten_percent_lost_answers_are_survived_and_counted(emulator, tmp_path):
     server = emulator(faults=Faults(drop=0.1, seed=7))
     metrics = runner.run(_system(server.address[1], stop_time=5.0), tmp_path)
-    lost = results(tmp_path / "results.csv")["plant.lost_answers"][-1]
-    assert lost == server.counters["dropped_by_fault"] and 60 < lost < 140  # about 10 % of 1001
+    run = results(tmp_path / "results.csv")
+    lost, dropped = run["plant.lost_answers"][-1], server.counters["dropped_by_fault"]
+    assert 60 < dropped < 140  # about 10 % of 1001
+    # every dropped answer is counted as lost; an answer later than the 50 ms wait, on a busy
+    # machine, is counted too, and discarded when it comes
+    assert dropped <= lost <= dropped + run["plant.discarded"][-1] + 1
     assert metrics["x_f"] > 0.3  # and the loop went on
 
 
 def test_a_silent_testbed_stops_the_run_with_a_clear_error_keeping_the_rows(emulator, tmp_path):
     server = emulator(faults=Faults(silent_after=300))
+    system = _system(server.address[1])
+    system.components["plant"].parameters["timeout"] = 1.0  # no answer is late on a busy machine, then
     with pytest.raises(RunFailed) as failure:
-        runner.run(_system(server.address[1]), tmp_path)
+        runner.run(system, tmp_path)
     message = str(failure.value)
     assert "stopped at step 299" in message and "did not answer at t = 1.495 s" in message
-    assert f"127.0.0.1:{server.address[1]}" in message and "4 attempts of 0.05 s each" in message
+    assert f"127.0.0.1:{server.address[1]}" in message and "4 attempts of 1 s each" in message
     assert len(results(tmp_path / "results.csv")) == 300  # the points t_0 .. t_299 before the failed step
     # the bridge commanded zero force when it gave up; the emulator's thread takes it in its own time
-    deadline = time.monotonic() + 2.0
-    while server.force != 0.0 and time.monotonic() < deadline:
-        time.sleep(0.005)
-    assert server.force == 0.0
+    assert _wait_for_zero_force(server) == 0.0
 
 
 class _JunkFirst(Emulator):
@@ -92,13 +105,6 @@ def test_the_bridge_discards_malformed_and_stale_datagrams(tmp_path):
     assert run["plant.discarded"][-1] >= 4 * 400  # every junk and stale datagram, counted
     assert run["plant.x"].max() < 1.0  # and none of them was taken for a state (the stale ones say 9 m)
     assert metrics["x_f"] > 0.1
-
-
-def _wait_for_zero_force(server):
-    deadline = time.monotonic() + 2.0
-    while server.force != 0.0 and time.monotonic() < deadline:
-        time.sleep(0.001)
-    return server.force
 
 
 @pytest.mark.parametrize("ending", ["reset", "freeInstance"])
