@@ -1,11 +1,32 @@
 """Hardware-in-the-loop benchmark (not a test): the loopback round trip to crane-testbed, and the
-lateness figures of a real-time run of hil-e1-proposed.
+lateness of real-time runs of hil-e1-proposed with and without each real-time measure, on an
+idle machine and with every core kept busy, side by side in one table.
 
-    python bench/hil.py [--round-trips N] [--seconds T]
+    python bench/hil.py [--seconds 60] [--round-trips 2000] [--measures all|none,default,...]
+                        [--load idle,busy]
 
-Prints p50/p99/max of the round trip and the real-time run's overruns, p99 and maximum lateness.
+Each real-time run meets a fresh ``crane-testbed --clock realtime`` in its own process, started
+with the same process measures as the master. The measures (docs/real-time.md):
+
+    none       the collector running, normal priority, any core, pageable memory
+    default    the collector collected, frozen and paused for the loop (crane-cosim's default)
+    priority   default + SCHED_FIFO for the master and the emulator (--priority)
+    pinning    default + the master on the last core, the emulator on the first (--cpu)
+    memory     default + both processes' memory locked after set-up (--lock-memory)
+    all        default + priority + pinning + memory
+
+Before them, for each load, the floor of the machine: the same pacing loop with nothing in it
+(no FMU, no testbed), with the default measures and with priority, which shows how late this
+machine wakes, or how long it holds, a process that does nothing else.
+
+"busy" runs one ``yes > /dev/null`` per core beside them, as a loaded laptop would. For every
+run the table gives the overruns (points later than half a step), how many of them the previous
+point's work caused (a slow answer), the 99th percentile and the maximum lateness, and the page
+faults and involuntary context switches of the master's loop.
 """
 import argparse
+import contextlib
+import os
 import re
 import socket
 import statistics
@@ -16,19 +37,44 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import host  # noqa: E402
 from cosim import project_fmus, runner, scenario  # noqa: E402
+from cosim.realtime import Pacer, RealTime  # noqa: E402
 from testbed import protocol  # noqa: E402
 
+MEASURES = {
+    "none": dict(pause_collector=False),
+    "default": dict(),
+    "priority": dict(priority=True),
+    "pinning": dict(pin=True),
+    "memory": dict(lock_memory=True),
+    "all": dict(priority=True, pin=True, lock_memory=True),
+}
 
-def _start(clock):
-    process = subprocess.Popen([sys.executable, "-m", "testbed.cli", "--port", "0", "--clock", clock],
+
+def _start_testbed(priority=False, cpu=None, lock_memory=False):
+    options = [*(["--priority"] if priority else []), *(["--cpu", str(cpu)] if cpu is not None else []),
+               *(["--lock-memory"] if lock_memory else [])]
+    process = subprocess.Popen([sys.executable, "-m", "testbed.cli", "--port", "0", "--clock", "realtime", *options],
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     port = int(re.search(r":(\d+)$", process.stdout.readline().strip()).group(1))
     return process, port
 
 
+@contextlib.contextmanager
+def _load(kind):
+    """``busy``: one process spinning per core for the duration; ``idle``: nothing."""
+    spinners = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(os.cpu_count() if kind == "busy" else 0)]
+    try:
+        yield
+    finally:
+        for spinner in spinners:
+            spinner.kill()
+            spinner.wait()
+
+
 def round_trips(count):
-    process, port = _start("realtime")
+    process, port = _start_testbed()
     link = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     link.settimeout(1.0)
     times = []
@@ -45,32 +91,73 @@ def round_trips(count):
     return times
 
 
-def real_time_run(seconds):
-    process, port = _start("realtime")
+def real_time_run(seconds, measures):
+    """The real-time figures of one run of hil-e1-proposed with the named measures."""
+    options = dict(MEASURES[measures])
+    pin = options.pop("pin", False)
+    cores = sorted(os.sched_getaffinity(0))
+    master_core, emulator_core = (cores[-1], cores[0]) if pin and len(cores) > 1 else (None, None)
+    process, port = _start_testbed(options.get("priority", False), emulator_core, options.get("lock_memory", False))
     try:
         system = scenario.load("hil-e1-proposed", project_fmus.resolve)
         system.components["plant"].parameters["port"] = port
         system.stop_time = seconds
         with tempfile.TemporaryDirectory() as out:
-            return runner.run(system, out, real_time=True)["real_time"]
+            return runner.run(system, out, real_time=RealTime(cpu=master_core, **options))["real_time"]
     finally:
         process.kill()
+
+
+def floor_run(seconds, measures):
+    """The real-time figures of the pacing loop alone: no FMU, no testbed."""
+    options = dict(MEASURES[measures])
+    pin = options.pop("pin", False)
+    pacer = Pacer(0.005, RealTime(cpu=sorted(os.sched_getaffinity(0))[-1] if pin else None, **options))
+    pacer.begin()
+    try:
+        for k in range(int(round(seconds / 0.005)) + 1):
+            pacer.wait(k, k * 0.005)
+    finally:
+        pacer.end()
+    return pacer.figures()
+
+
+def _row(load, label, figures):
+    print(f"| {load} | {label} | {figures['overruns']} | {figures['overruns_from_work']} | "
+          f"{figures['lateness_p99'] * 1e6:.1f} | {figures['lateness_max'] * 1e6:.1f} | {figures['work_p99'] * 1e6:.0f} | "
+          f"{figures['work_max'] * 1e6:.0f} | {figures['page_faults']} | {figures['involuntary_switches']} |", flush=True)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--round-trips", type=int, default=2000)
     parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--measures", default="all", help=f"comma-separated, of {', '.join(MEASURES)}; or all")
+    parser.add_argument("--load", default="idle,busy", help="idle, busy or both")
     args = parser.parse_args()
+    chosen = list(MEASURES) if args.measures == "all" else args.measures.split(",")
+    unknown = [name for name in chosen if name not in MEASURES]
+    if unknown:
+        parser.error(f"unknown measures {', '.join(unknown)}; they are {', '.join(MEASURES)}")
+    print(f"machine: {host.describe()}")
     times = round_trips(args.round_trips)
     p = lambda q: times[min(len(times) - 1, int(q * len(times)))] * 1e6  # noqa: E731
     print(f"loopback round trip to crane-testbed (realtime), {len(times)} commands:")
     print(f"  p50 {p(0.5):7.1f} us   p99 {p(0.99):7.1f} us   max {times[-1] * 1e6:7.1f} us   "
           f"mean {statistics.mean(times) * 1e6:.1f} us")
-    print(f"real-time run of hil-e1-proposed, {args.seconds:g} s at 5 ms ({int(args.seconds / 0.005)} points):")
-    figures = real_time_run(args.seconds)
-    print(f"  overruns {figures['overruns']} (later than {figures['overrun_tolerance'] * 1e3:.1f} ms)   "
-          f"lateness p99 {figures['lateness_p99'] * 1e6:.1f} us   max {figures['lateness_max'] * 1e6:.1f} us")
+    loads = args.load.split(",")
+    runs = [(load, measures) for load in loads for measures in chosen]
+    print(f"\nreal-time runs of {args.seconds:g} s at 5 ms ({int(args.seconds / 0.005) + 1} points) each: "
+          f"the pacing loop alone (floor), then hil-e1-proposed against crane-testbed\n")
+    print("| load | measures | overruns | of them slow work | lateness p99 [us] | lateness max [us] | work p99 [us] | "
+          "work max [us] | page faults | involuntary switches |\n|---|---|---|---|---|---|---|---|---|---|")
+    for load in loads:
+        for measures in ("default", "priority"):
+            with _load(load):
+                _row(load, f"floor, {measures}", floor_run(args.seconds, measures))
+    for load, measures in runs:
+        with _load(load):
+            _row(load, measures, real_time_run(args.seconds, measures))
 
 
 if __name__ == "__main__":
