@@ -127,7 +127,7 @@ def test_realtime_watchdog_zeroes_the_force_after_a_silence(serve, caplog):
         time.sleep(0.01)
     assert emulator.counters["watchdog_trips"] == 1 and emulator.force == 0.0
     silence = float(re.search(r"no valid command for ([\d.]+) ms", caplog.text).group(1))
-    assert silence > 50.0
+    assert silence >= 50.0  # printed to 0.1 ms
     state = _ask(client, emulator, 2, 0.01, 0.0)
     assert state.flags & protocol.WATCHDOG  # raised until this command
     assert not emulator.watchdog_tripped

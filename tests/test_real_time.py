@@ -260,6 +260,6 @@ def test_the_master_killed_mid_run_leaves_the_emulator_at_zero_force(testbed, tm
     process.send_signal(signal.SIGTERM)
     process.wait()
     trip = re.search(r"watchdog: no valid command for ([\d.]+) ms \(limit 50 ms\), drive force set to zero", "".join(log))
-    assert trip and float(trip.group(1)) > 50.0  # never before its time (how soon after: bench)
+    assert trip and float(trip.group(1)) >= 50.0  # never before its time (how soon after: bench); printed to 0.1 ms
     assert any("'watchdog_trips': 1" in line for line in log)
     assert len(results(tmp_path / "run" / "results.csv")) >= 100  # and the master's rows so far are on disk
