@@ -1,16 +1,18 @@
-"""Build the project's FMUs: ``python build_fmus.py [--out DIR]``.
+"""Build the project's FMUs: ``python build_fmus.py [--out DIR] [--fmi 2,3]``.
 
 CranePlant (fmu_plant/), CraneController and EnergyController (fmu_controller/), the
 hardware-in-the-loop bridge CraneTestbed (fmu_testbed/) and the blocks a closed loop packed as
 one FMU is assembled from (fmu_blocks/: Trajectory44, SwingDisturbance, LinearTransformation),
-each an FMI 2.0 co-simulation FMU made with pythonfmu, written to build/fmus/ by default.
+each an FMI 2.0 co-simulation FMU made with pythonfmu, written to build/fmus/ by default; with
+``--fmi 3`` also (or only) as FMI 3.0 FMUs made with pythonfmu3, written to build/fmus/fmi3/:
+co-simulation, and for CranePlant model exchange as well.
 """
 import argparse
 import sys
 from pathlib import Path
 
 from fmu_framework import readme
-from fmu_framework.build import PROJECT_ROOT, BuildError, build_fmu
+from fmu_framework.build import PROJECT_ROOT, VERSIONS, BuildError, build_fmu
 
 #: model identifier -> the module that defines it
 MODELS = {
@@ -35,16 +37,32 @@ READMES = (PROJECT_ROOT / "fmu_plant" / "README.md", PROJECT_ROOT / "fmu_control
            PROJECT_ROOT / "docs" / "importing.md")
 
 
-def build_all(out_dir=DEFAULT_OUT, models=tuple(MODELS), log=print):
-    """Build the named FMUs into ``out_dir``; returns {model identifier: FMU path}."""
+def fmi_folder(out_dir, fmi):
+    """Where the FMUs of an FMI version go: ``out_dir`` for 2.0, its subfolder fmi3/ for 3.0."""
+    return Path(out_dir) if fmi == "2" else Path(out_dir) / f"fmi{fmi}"
+
+
+def build_all(out_dir=DEFAULT_OUT, models=tuple(MODELS), log=print, fmi="2"):
+    """Build the named FMUs of one FMI version ("2" or "3") into ``fmi_folder(out_dir, fmi)``;
+    returns {model identifier: FMU path}."""
     unknown = [name for name in models if name not in MODELS]
     if unknown:
         raise BuildError(f"unknown model(s) {', '.join(unknown)}; the models are {', '.join(MODELS)}")
     paths = {}
     for number, name in enumerate(models, start=1):
-        log(f"[{number}/{len(models)}] building {name}")
-        paths[name] = build_fmu(MODELS[name], name, out_dir, log=log)
+        log(f"[{number}/{len(models)}] building {name} (FMI {fmi}.0)")
+        paths[name] = build_fmu(MODELS[name], name, fmi_folder(out_dir, fmi), log=log, fmi=fmi)
     return paths
+
+
+def fmi_versions(text):
+    """The value of --fmi: "2", "3" or "2,3" -> ("2",), ("3",), ("2", "3")."""
+    versions = tuple(dict.fromkeys(part.strip() for part in text.split(",")))
+    wrong = [v for v in versions if v not in VERSIONS]
+    if wrong or not versions:
+        raise argparse.ArgumentTypeError(f"{text!r}: the FMI versions built are {', '.join(VERSIONS)} "
+                                         "(e.g. --fmi 2,3)")
+    return versions
 
 
 def update_readmes(paths, log=print):
@@ -98,15 +116,20 @@ def main(argv=None):
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder for the FMUs (default: %(default)s)")
     parser.add_argument("models", nargs="*", default=list(MODELS), metavar="MODEL",
                         help=f"models to build (default: all of {', '.join(MODELS)})")
+    parser.add_argument("--fmi", type=fmi_versions, default=("2",), metavar="VERSIONS",
+                        help="FMI versions to build, 2, 3 or 2,3 (default: 2); FMI 3.0 FMUs go to OUT/fmi3/")
     parser.add_argument("--cross-check", type=Path, metavar="DIR",
                         help="also write the FMI cross-check files (<Model>_in.csv, _ref.csv, _ref.opt) into DIR")
     parser.add_argument("--update-readmes", action="store_true",
                         help="rewrite the variable tables in the model READMEs and docs/importing.md")
     args = parser.parse_args(argv)
-    if args.update_readmes and set(args.models) != set(MODELS):
-        parser.error("--update-readmes needs all models built")
+    if args.update_readmes and (set(args.models) != set(MODELS) or "2" not in args.fmi):
+        parser.error("--update-readmes needs all models built as FMI 2.0")
+    if args.cross_check and "2" not in args.fmi:
+        parser.error("--cross-check writes the files of the FMI 2.0 FMUs; build them (--fmi 2 or 2,3)")
     try:
-        paths = build_all(args.out, args.models)
+        built = {fmi: build_all(args.out, args.models, fmi=fmi) for fmi in args.fmi}
+        paths = built.get("2")
         if args.update_readmes:
             update_readmes(paths)
         if args.cross_check:

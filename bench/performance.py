@@ -9,7 +9,7 @@
    export-ssp writes; (e) fmpy's SSP runner on the same SSP. Median, min and max of the wall
    time over the repeats, and the ratio of each median to (a)'s.
 2. The latency of each doStep call of the controller and of the plant through fmpy's
-   FMU2Slave in the same loop: p50, p99, max.
+   FMU2Slave in the same loop, and through FMU3Slave with their FMI 3.0 twins: p50, p99, max.
 3. The peak memory of one run and the resident memory over consecutive runs in one process.
 4. The trajectories of (b) with the sources at REF (before the speed-ups) and now.
 
@@ -128,6 +128,8 @@ def parts_of_the_run(steps):
     """Where (b)'s time goes: the parts that can be run apart, as functions of no argument, and
     the time of one call through the FMI boundary that does nothing [s] (median)."""
     from fmu_controller.crane_controller import CraneController
+    from fmu_framework.fmi2 import Fmi2Slave
+    from fmu_framework.model import fmu_class
     from fmu_plant.crane_plant import CranePlant
     from crane.integrate import advance
     from crane.plant import state_derivative
@@ -143,7 +145,8 @@ def parts_of_the_run(steps):
 
     def model_classes():
         """The master's Gauss-Seidel sequence of calls on the model classes, no FMI between."""
-        plant, controller = CranePlant(instance_name="plant"), CraneController(instance_name="controller")
+        plant, controller = (fmu_class(CranePlant, Fmi2Slave)(instance_name="plant"),
+                             fmu_class(CraneController, Fmi2Slave)(instance_name="controller"))
         vr = [{v.name: r for r, v in model._by_reference.items()} for model in (plant, controller)]
         measured, into_controller = [vr[0][n] for n in (*STATES, "F_r")], [vr[1][n] for n in STATES]
         F_a_controller, F_a_plant = [vr[1]["F_a"], vr[1]["F"]], [vr[0]["F_a"]]
@@ -176,44 +179,58 @@ def parts_of_the_run(steps):
 
 
 class _Loop:
-    """E1 driven through fmpy's FMU2Slave calls, timing every doStep (section 2)."""
+    """E1 driven through fmpy's FMU2Slave or FMU3Slave calls, timing every doStep (section 2)."""
 
-    def __init__(self, system):
-        sys.path.insert(0, str(ROOT / "tests"))
-        from fmi_instance import Instance
-        self.plant = Instance(system.components["plant"].source, "plant")
-        self.controller = Instance(system.components["controller"].source, "controller")
+    def __init__(self, system, fmi="2"):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+        self.fmi = fmi
+        self.instances, self.vr = {}, {}
+        for name in ("plant", "controller"):
+            source = system.components[name].source
+            if fmi == "3":
+                source = project_fmus.resolve(Path(source).stem, fmi="3", log=lambda line: None)
+            description = read_model_description(source)
+            kind = FMU2Slave if fmi == "2" else FMU3Slave
+            self.instances[name] = kind(guid=description.guid, unzipDirectory=extract(source), instanceName=name,
+                                        modelIdentifier=description.coSimulation.modelIdentifier)
+            self.instances[name].instantiate()
+            self.vr[name] = {v.name: v.valueReference for v in description.modelVariables}
 
     def run(self, steps, h):
-        plant, controller = self.plant, self.controller
+        plant, controller = self.instances["plant"], self.instances["controller"]
+        get, set_ = ("getReal", "setReal") if self.fmi == "2" else ("getFloat64", "setFloat64")
         for instance in (plant, controller):
-            instance.slave.setupExperiment(startTime=0.0)
-            instance.slave.enterInitializationMode()
-            instance.slave.exitInitializationMode()
-        measured = [plant.vr[n] for n in STATES]
-        into_controller = [controller.vr[n] for n in STATES]
-        F_a_controller, F_a_plant = [controller.vr["F_a"]], [plant.vr["F_a"]]
-        controller.slave.setReal([controller.vr["x_d"]], [0.6])
+            if self.fmi == "2":
+                instance.setupExperiment(startTime=0.0)
+            instance.enterInitializationMode()
+            instance.exitInitializationMode()
+        measured = [self.vr["plant"][n] for n in STATES]
+        into_controller = [self.vr["controller"][n] for n in STATES]
+        F_a_controller, F_a_plant = [self.vr["controller"]["F_a"]], [self.vr["plant"]["F_a"]]
+        getattr(controller, set_)([self.vr["controller"]["x_d"]], [0.6])
         times = {"controller": [], "plant": []}
         clock = time.perf_counter_ns
         for k in range(steps):
             t = k * h
-            controller.slave.setReal(into_controller, plant.slave.getReal(measured))
-            plant.slave.setReal(F_a_plant, controller.slave.getReal(F_a_controller))
+            getattr(controller, set_)(into_controller, getattr(plant, get)(measured))
+            getattr(plant, set_)(F_a_plant, getattr(controller, get)(F_a_controller))
             for name, instance in (("controller", controller), ("plant", plant)):
                 started = clock()
-                instance.slave.doStep(t, h)
+                instance.doStep(t, h)
                 times[name].append(clock() - started)
         for instance in (plant, controller):
-            instance.slave.terminate()
-            instance.slave.freeInstance()
+            instance.terminate()
+            instance.freeInstance()
         return times
 
 
-def call_latency():
+def call_latency(fmi="2"):
+    """{FMU: doStep times [ns]} of E1 through fmpy with the FMUs of FMI version ``fmi``."""
     system = _system()
     steps = int(round(system.stop_time / system.step))
-    return _Loop(system).run(steps, system.step)
+    return _Loop(system, fmi).run(steps, system.step)
 
 
 def _rss():
@@ -361,15 +378,17 @@ def main():
             say(f"| {label} | {value:.2f} | {'yes' if met else 'no'} |")
         say()
 
-        latency = call_latency()
-        say(f"## 2. doStep through fmpy, {steps} calls each")
+        latency = {fmi: call_latency(fmi) for fmi in ("2", "3")}
+        say(f"## 2. doStep through fmpy, {steps} calls each, the FMI 2.0 FMUs and their FMI 3.0 twins")
         say()
-        say("| FMU | p50 [us] | p99 [us] | max [us] | target p99 <= 50 us |")
-        say("|---|---|---|---|---|")
-        for name, times in latency.items():
-            p50, p99, top = (_percentile(times, q) / 1e3 for q in (50, 99, 100))
-            target = ("yes" if p99 <= 50 else "no") if name == "controller" else "-"
-            say(f"| {name} | {p50:.1f} | {p99:.1f} | {top:.1f} | {target} |")
+        say("| FMU | FMI | p50 [us] | p99 [us] | max [us] | p50 / FMI 2.0's | target p99 <= 50 us |")
+        say("|---|---|---|---|---|---|---|")
+        for name in latency["2"]:
+            for fmi, found in latency.items():
+                p50, p99, top = (_percentile(found[name], q) / 1e3 for q in (50, 99, 100))
+                ratio = p50 / (_percentile(latency["2"][name], 50) / 1e3)
+                target = ("yes" if p99 <= 50 else "no") if name == "controller" else "-"
+                say(f"| {name} | {fmi}.0 | {p50:.1f} | {p99:.1f} | {top:.1f} | {ratio:.2f} | {target} |")
         say()
 
         found = memory(args.memory_runs)

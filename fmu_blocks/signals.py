@@ -28,7 +28,7 @@ class TimeSignal(model.Model):
         super().__init__(**kwargs)
         self.time = 0.0  # [s] of the current communication point
 
-    def setup_experiment(self, start_time, stop_time, tolerance):
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = start_time
         self._stale = True
 

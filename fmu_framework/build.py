@@ -1,11 +1,14 @@
 """Assembling an FMU from a model class: the packed sources, the XML, the binaries.
 
-The layout of an FMU built here::
+The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in ``VERSIONS``)::
 
-    modelDescription.xml              pythonfmu's XML completed (model_description.py)
+    modelDescription.xml              pythonfmu's XML completed (model_description.py);
+                                      FMI 3.0: written whole (model_description3.py)
     binaries/linux64/<Model>.so       the status layer (native/status_layer.c), which loads
     binaries/linux64/pythonfmu-export.so   pythonfmu's own export library
     binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows
+                                      (FMI 3.0: binaries/x86_64-linux and x86_64-windows, the
+                                      layer native/status_layer3.c and pythonfmu3's library)
     resources/python-runtime.txt      the Python the build ran in, for a host that has none
                                       (native/python_runtime.c reads it)
     resources/slavemodule.txt         "<unique>_entry", the module pythonfmu imports
@@ -13,7 +16,8 @@ The layout of an FMU built here::
                                       (pythonfmu looks for the class in this file itself, and
                                       this file works around pythonfmu issue 228)
     resources/<unique>/...            the model's package, crane/, the runtime of
-                                      fmu_framework/ and pythonfmu's runtime modules
+                                      fmu_framework/ with the version's slave (fmi2.py or
+                                      fmi3.py) and pythonfmu's (pythonfmu3's) runtime modules
 
 ``<unique>`` is the model identifier with a hash of everything packed, so two FMUs, or two
 builds of one FMU, never share a Python module name in one process (pythonfmu issue 228). The
@@ -25,6 +29,7 @@ The status layer is compiled with Zig's C compiler (the ``ziglang`` package), wh
 cross-compiles for every platform from any host, so the build needs no system toolchain.
 """
 import ast
+import dataclasses
 import hashlib
 import importlib
 import importlib.metadata
@@ -39,30 +44,78 @@ from pathlib import Path
 
 import fmpy
 import pythonfmu
+import pythonfmu3
 
-from .model_description import model_description
+from . import model_description, model_description3
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
-#: the status layer's sources, compiled into one library per platform
-NATIVE_SOURCES = (NATIVE / "status_layer.c", NATIVE / "python_runtime.c", NATIVE / "python_runtime.h")
-PYTHONFMU_BINARIES = Path(pythonfmu.__file__).resolve().parent / "resources" / "binaries"
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 
 #: the project's packages, whose absolute imports are made relative when packed
 PROJECT_PACKAGES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "fmu_blocks", "testbed",
-                    "pythonfmu")
+                    "pythonfmu", "pythonfmu3")
 #: what a model package needs beyond crane/ and the framework: package -> [(package, modules)]
 EXTRA_SOURCES = {"fmu_testbed": [("testbed", ("__init__.py", "protocol.py"))]}
-#: the runtime part of the framework and of pythonfmu (build-time modules stay out of FMUs)
+#: the runtime part of the framework common to both versions (build-time modules stay out of FMUs)
 FRAMEWORK_RUNTIME = ("__init__.py", "units.py", "variables.py", "model.py")
-PYTHONFMU_RUNTIME = ("fmi2slave.py", "enums.py", "variables.py", "logmsg.py", "default_experiment.py",
-                     "_version.py")
+#: Zig target, library suffix and extra flags of each operating system
+#: (advapi32: the registry, where python_runtime.c finds a Python on Windows)
+_LINUX = ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl", "-lpthread"])
+_WINDOWS = ("x86_64-windows-gnu", ".dll", ["-ladvapi32"])
 
-#: FMI platform -> (Zig target, library suffix, extra flags, pythonfmu's library name)
-PLATFORMS = {
-    "linux64": ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl", "-lpthread"], "libpythonfmu-export.so"),
-    "win64": ("x86_64-windows-gnu", ".dll", ["-ladvapi32"], "pythonfmu-export.dll"),  # advapi32: the registry
+
+@dataclasses.dataclass(frozen=True)
+class Version:
+    """What an FMU of one FMI version is built from.
+
+    Attributes
+    ----------
+    fmi : str
+        "2" or "3".
+    slave : str
+        The framework's module of the version's slave class ("fmi2.py", "fmi3.py").
+    runtime : module
+        The package whose runtime modules are packed (pythonfmu, pythonfmu3).
+    runtime_modules : tuple of str
+        Those modules.
+    layer : Path
+        The status layer's C source.
+    platforms : dict
+        FMI platform folder -> (Zig target, suffix, flags, the export library's name in the runtime's wheel,
+        the folder of the wheel's binaries).
+    """
+
+    fmi: str
+    slave: str
+    runtime: object
+    runtime_modules: tuple
+    layer: Path
+    platforms: dict
+
+    @property
+    def native_sources(self):
+        """The status layer's sources, compiled into one library per platform."""
+        return (self.layer, NATIVE / "python_runtime.c", NATIVE / "python_runtime.h")
+
+    def export_library(self, platform):
+        """The runtime's export library for a platform, from its wheel."""
+        *_, name, folder = self.platforms[platform]
+        return Path(self.runtime.__file__).resolve().parent / "resources" / "binaries" / folder / name
+
+
+VERSIONS = {
+    "2": Version("2", "fmi2.py", pythonfmu,
+                 ("fmi2slave.py", "enums.py", "variables.py", "logmsg.py", "default_experiment.py", "_version.py"),
+                 NATIVE / "status_layer.c",
+                 {"linux64": (*_LINUX, "libpythonfmu-export.so", "linux64"),
+                  "win64": (*_WINDOWS, "pythonfmu-export.dll", "win64")}),
+    "3": Version("3", "fmi3.py", pythonfmu3,
+                 ("fmi3slave.py", "enums.py", "variables.py", "variable_types.py", "unit.py", "logmsg.py",
+                  "default_experiment.py", "cosimulation.py", "modelexchange.py", "_version.py"),
+                 NATIVE / "status_layer3.c",
+                 {"x86_64-linux": (*_LINUX, "libpythonfmu-export.so", "x86_64-linux"),
+                  "x86_64-windows": (*_WINDOWS, "pythonfmu-export.dll", "x86_64-windows")}),
 }
 #: the Python versions the packed runtime runs on, which the binary looks for in a host without
 #: Python: from the project's lowest (requires-python) to the newest tried here with pythonfmu
@@ -102,21 +155,21 @@ def relocate_imports(source, depth, filename):
     return "".join(lines)
 
 
-def packed_sources(model_module):
+def packed_sources(model_module, version=VERSIONS["2"]):
     """{path inside the unique package: source text} for one model module, e.g. 'fmu_plant.crane_plant'."""
     package = model_module.split(".")[0]
     files = {}
-    folders = [(PROJECT_ROOT / "crane", None), (PROJECT_ROOT / "fmu_framework", FRAMEWORK_RUNTIME),
+    folders = [(PROJECT_ROOT / "crane", None), (PROJECT_ROOT / "fmu_framework", (*FRAMEWORK_RUNTIME, version.slave)),
                (PROJECT_ROOT / package, None)]
     folders += [(PROJECT_ROOT / extra, modules) for extra, modules in EXTRA_SOURCES.get(package, [])]
     for folder, names in folders:
         for path in sorted(folder.glob("*.py")):
             if names is None or path.name in names:
                 files[f"{folder.name}/{path.name}"] = path.read_text(encoding="utf-8")
-    pythonfmu_dir = Path(pythonfmu.__file__).resolve().parent
-    for name in PYTHONFMU_RUNTIME:
-        files[f"pythonfmu/{name}"] = (pythonfmu_dir / name).read_text(encoding="utf-8")
-    files["pythonfmu/__init__.py"] = '"""pythonfmu\'s runtime modules (MIT licence), packed by the build."""\n'
+    runtime_dir = Path(version.runtime.__file__).resolve().parent
+    for name in version.runtime_modules:
+        files[f"{runtime_dir.name}/{name}"] = (runtime_dir / name).read_text(encoding="utf-8")
+    files[f"{runtime_dir.name}/__init__.py"] = f'"""{runtime_dir.name}\'s runtime modules (MIT licence), packed by the build."""\n'
     files["__init__.py"] = ""
     return {path: relocate_imports(text, path.count("/") + 1, path) for path, text in files.items()}
 
@@ -148,14 +201,29 @@ def entry_module(unique, model_module, class_name):
             "_resources = _os.path.dirname(_os.path.abspath(__file__))\n"
             "while _sys.path.count(_resources) > 1:\n"
             "    _sys.path.remove(_resources)\n"
-            f"from {unique}.{package} import {module} as _packed\n\n"
+            f"from {unique}.{package} import {module} as _packed\n"
+            f"from {unique}.fmu_framework import fmi2 as _fmi2, model as _model\n\n"
             "try:\n"
             f"    {class_name}\n"
             "except NameError:  # the import: define the class\n"
-            f"    class {class_name}(_packed.{class_name}):\n"
-            f"        __doc__ = _packed.{class_name}.__doc__\n"
+            f"    {class_name} = _model.fmu_class(_packed.{class_name}, _fmi2.Fmi2Slave)\n"
             "else:  # pythonfmu's search at an instantiation: show it the class defined at the import\n"
             f"    {class_name} = {class_name}\n")
+
+
+def entry_module3(unique, model_module, class_name):
+    """The source of the module pythonfmu3 imports: the model class joined with ``fmi3.Fmi3Slave``.
+
+    pythonfmu3 imports the module once per process (so its name is unique to the build) and
+    finds the class by a regular expression over this file's lines: a class statement whose
+    bases name Fmi3Slave.
+    """
+    package, _, module = model_module.rpartition(".")
+    return (f'"""Entry module of the {class_name} FMU (FMI 3.0), written by the build (see build.entry_module3)."""\n'
+            f"from {unique}.{package} import {module} as _packed\n"
+            f"from {unique}.fmu_framework import fmi3 as _fmi3\n\n\n"
+            f"class {class_name}(_packed.{class_name}, _fmi3.Fmi3Slave):\n"
+            f"    __doc__ = _packed.{class_name}.__doc__\n")
 
 
 def python_record():
@@ -174,14 +242,14 @@ def python_record():
     return "\n".join(lines) + "\n"
 
 
-def compile_status_layer(platform, destination):
-    """Compile native/status_layer.c for an FMI platform into ``destination`` (a file path)."""
-    target, _, flags, _ = PLATFORMS[platform]
+def compile_status_layer(platform, destination, version=VERSIONS["2"]):
+    """Compile a version's status layer for an FMI platform into ``destination`` (a file path)."""
+    target, _, flags, *_ = version.platforms[platform]
     with tempfile.TemporaryDirectory(prefix="status_layer_") as scratch:
         output = Path(scratch) / destination.name
         command = [sys.executable, "-m", "ziglang", "cc", "-target", target, "-shared", "-O2", "-Wall",
                    "-Wextra", "-Werror", f"-I{FMI_HEADERS}", "-o", str(output),
-                   *(str(path) for path in NATIVE_SOURCES if path.suffix == ".c"), *flags]
+                   *(str(path) for path in version.native_sources if path.suffix == ".c"), *flags]
         result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode != 0:
             raise BuildError(f"compiling the status layer for {platform} failed:\n{' '.join(command)}\n"
@@ -190,16 +258,17 @@ def compile_status_layer(platform, destination):
         shutil.copyfile(output, destination)
 
 
-def status_layer(platform, cache):
+def status_layer(platform, cache, version=VERSIONS["2"]):
     """The compiled status layer for a platform, compiled once per source version into ``cache``."""
-    digest = hashlib.sha256(b"".join(path.read_bytes() for path in NATIVE_SOURCES) + platform.encode()).hexdigest()[:16]
-    path = cache / f"status_layer-{platform}-{digest}{PLATFORMS[platform][1]}"
+    digest = hashlib.sha256(b"".join(path.read_bytes() for path in version.native_sources)
+                            + platform.encode()).hexdigest()[:16]
+    path = cache / f"{version.layer.stem}-{platform}-{digest}{version.platforms[platform][1]}"
     if not path.exists():
-        compile_status_layer(platform, path)
+        compile_status_layer(platform, path, version)
     return path
 
 
-def build_fmu(model_module, class_name, out_dir, log=print):
+def build_fmu(model_module, class_name, out_dir, log=print, fmi="2"):
     """Build one FMU into ``out_dir``; returns its path.
 
     Parameters
@@ -212,34 +281,45 @@ def build_fmu(model_module, class_name, out_dir, log=print):
         Folder for the FMU; the compiled status layers are cached in its ``.native`` subfolder.
     log : callable
         Receives one line per stage.
+    fmi : str
+        The FMI version, "2" or "3" (a key of ``VERSIONS``).
     """
+    if fmi not in VERSIONS:
+        raise BuildError(f"FMI version {fmi!r} is not built here; the versions are {', '.join(VERSIONS)}")
+    version = VERSIONS[fmi]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     model_class = getattr(importlib.import_module(model_module), class_name)
-    sources = packed_sources(model_module)
+    sources = packed_sources(model_module, version)
     digest = hashlib.sha256()
     for path in sorted(sources):
         digest.update(path.encode() + b"\0" + sources[path].encode() + b"\0")
-    for path in NATIVE_SOURCES:
+    for path in version.native_sources:
         digest.update(path.read_bytes())
     unique = f"{class_name.lower()}_{digest.hexdigest()[:10]}"
-    xml = model_description(model_class, digest.hexdigest(), project_version())
+    if fmi == "2":
+        xml = model_description.model_description(model_class, digest.hexdigest(), project_version())
+        entry = entry_module(unique, model_module, class_name)
+    else:
+        tool = f"gantry-crane-fmus {project_version()} (pythonfmu3 {pythonfmu3.__version__})"
+        xml = model_description3.model_description(model_class, digest.hexdigest(), project_version(), tool)
+        entry = entry_module3(unique, model_module, class_name)
 
     layers = {}
-    for platform in PLATFORMS:
+    for platform in version.platforms:
         log(f"  {class_name}: status layer for {platform}")
-        layers[platform] = status_layer(platform, out_dir / ".native")
+        layers[platform] = status_layer(platform, out_dir / ".native", version)
 
     fmu_path = out_dir / f"{class_name}.fmu"
     partial = fmu_path.with_suffix(".fmu.part")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
         fmu.writestr("modelDescription.xml", xml)
-        for platform, (_, suffix, _, inner_name) in PLATFORMS.items():
+        for platform, (_, suffix, *_) in version.platforms.items():
             fmu.write(layers[platform], f"binaries/{platform}/{class_name}{suffix}")
-            fmu.write(PYTHONFMU_BINARIES / platform / inner_name, f"binaries/{platform}/{INNER_LIBRARY}{suffix}")
+            fmu.write(version.export_library(platform), f"binaries/{platform}/{INNER_LIBRARY}{suffix}")
         fmu.writestr("resources/python-runtime.txt", python_record())
         fmu.writestr("resources/slavemodule.txt", f"{unique}_entry")
-        fmu.writestr(f"resources/{unique}_entry.py", entry_module(unique, model_module, class_name))
+        fmu.writestr(f"resources/{unique}_entry.py", entry)
         for path in sorted(sources):
             fmu.writestr(f"resources/{unique}/{path}", sources[path])
         readme = PROJECT_ROOT / model_module.split(".")[0] / "README.md"

@@ -1,30 +1,29 @@
-"""The base class of the project's FMUs: pythonfmu's slave with every call checked.
+"""The base class of the project's models: every call of an importer checked, once for both FMI versions.
 
 A model subclass declares ``VARIABLES`` (see ``variables.Variable``) and implements
-``compute_outputs`` and, if it has dynamics, ``start`` and ``step``. This class does the FMI
-side once for all models: it registers the variables with pythonfmu, checks each value the
-importer sets (type, causality, variability in the current mode, finiteness, the declared
-range) and refuses a bad one with a log line at status error, which the native status layer
-turns into fmi2Error. A step that cannot be computed is answered with fmi2Discard. The order of
-the calls themselves is checked by the status layer (native/status_layer.c) before they get
-here.
+``compute_outputs`` and, if it has dynamics, ``start`` and ``step``; a model with continuous
+states for model exchange also names them in ``STATES`` and gives their derivative in
+``rates``, keeping them in ``self.state``. This class does the FMI side once for all models and both versions: it checks each
+value the importer sets (type, causality, variability in the current mode, finiteness, the
+declared range) and refuses a bad one with a log line at status error, which the native status
+layer turns into fmi2Error or fmi3Error. A step that cannot be computed is answered with
+Discard. The order of the calls themselves is checked by the status layers
+(native/status_layer.c, native/status_layer3.c) before they get here.
+
+The model classes subclass this one alone and know no FMI version. The FMU's class is a model
+class joined with one version's slave, ``fmi2.Fmi2Slave`` or ``fmi3.Fmi3Slave``, which supply
+the version's names (``FMI``, ``FMI_TYPES``), ``register``, ``log_status`` and the calls that
+pythonfmu or pythonfmu3 makes.
 """
 
-from pythonfmu.default_experiment import DefaultExperiment
-from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
-from pythonfmu.fmi2slave import Fmi2Slave
-from pythonfmu.variables import Boolean, Integer, Real, String
-
-#: the FMI type through which each kind is read and written
-_FMI_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Enumeration": "Integer", "String": "String"}
-_PYTHONFMU_CLASS = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "Enumeration": Integer, "String": String}
-
-#: modes of the FMI 2.0 co-simulation state machine in which each variability may be set
+#: modes of the FMI state machines in which each variability may be set (FMI 2.0.4 table 3,
+#: FMI 3.0 section 2.3.3): "step" is co-simulation's step mode, "event" and "continuous" model
+#: exchange's event and continuous-time modes
 _SETTABLE = {
     "fixed": ("instantiated", "initialization"),
-    "tunable": ("instantiated", "initialization", "step"),
-    "continuous": ("instantiated", "initialization", "step"),
-    "discrete": ("instantiated", "initialization", "step"),
+    "tunable": ("instantiated", "initialization", "step", "event"),
+    "continuous": ("instantiated", "initialization", "step", "event", "continuous"),
+    "discrete": ("instantiated", "initialization", "step", "event"),
 }
 
 
@@ -36,10 +35,11 @@ class StepFailed(ArithmeticError):
     """A step that cannot be computed (answered with fmi2Discard)."""
 
 
-class Model(Fmi2Slave):
-    """pythonfmu slave driven by a ``VARIABLES`` declaration."""
+class Model:
+    """A model driven by a ``VARIABLES`` declaration, for either FMI version's slave."""
 
     VARIABLES = ()
+    STATES = ()        # names of the continuous states, in order, for model exchange
     STEP_SIZE = 0.005  # the paper's control period [s], the DefaultExperiment's step
     STOP_TIME = 20.0   # the paper's run length [s]
 
@@ -53,8 +53,6 @@ class Model(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=self.STOP_TIME,
-                                                    step_size=self.STEP_SIZE)
         self.mode = "instantiated"
         self._by_reference = {}
         self._stale = True
@@ -64,14 +62,7 @@ class Model(Fmi2Slave):
                 setattr(self, variable.name, variable.start)
             else:
                 setattr(self, variable.name, {"Real": 0.0, "Integer": 0}.get(variable.kind, variable.start))
-            fmi_variable = _PYTHONFMU_CLASS[variable.kind](
-                variable.name,
-                causality=Fmi2Causality[variable.causality],
-                variability=Fmi2Variability[variable.variability],
-                description=variable.description,
-            )
-            self.register_variable(fmi_variable)
-            self._by_reference[fmi_variable.value_reference] = variable
+            self._by_reference[self.register(variable)] = variable
 
     # --- what a model implements -------------------------------------------------------------
     def compute_outputs(self):
@@ -82,12 +73,23 @@ class Model(Fmi2Slave):
         """Called when initialization ends: take the initial state from the parameters."""
 
     def step(self, current_time, step_size):
-        """Advance the model over [current_time, current_time + step_size] (raise StepFailed)."""
+        """Advance the model over [current_time, current_time + step_size] [s] (raise StepFailed)."""
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        """The experiment's start time [s], before initialization (a model of time overrides it)."""
+
+    def rates(self, state):
+        """The time derivative of the continuous states ``STATES`` (model exchange), a tuple."""
+        raise NotImplementedError
+
+    def event_update(self):
+        """At an event of model exchange: apply what waits for one; True if the states jumped."""
+        return False
 
     # --- the FMI side -------------------------------------------------------------------------
     def refuse(self, message):
-        """Log a refusal; the status layer answers the current call with fmi2Error."""
-        self.log(f"{self.modelName} '{self.instance_name}': {message}", status=Fmi2Status.error)
+        """Log a refusal; the status layer answers the current call with Error."""
+        self.log_status(f"{self.modelName} '{self.instance_name}': {message}", "error")
 
     def enter_initialization_mode(self):
         self.mode = "initialization"
@@ -104,14 +106,15 @@ class Model(Fmi2Slave):
     def terminate(self):
         self.mode = "terminated"
 
-    def do_step(self, current_time, step_size):
+    def advance(self, current_time, step_size):
+        """One communication step [s]; False if it cannot be computed (logged at discard)."""
         # the status layer forwards a step only in step mode, starting where the last one ended,
         # with a finite step size > 0
         try:
             self.step(current_time, step_size)
         except StepFailed as failure:
-            self.log(f"{self.modelName} '{self.instance_name}': step from t = {current_time:.6g} s "
-                     f"over {step_size:g} s cannot be computed: {failure}", status=Fmi2Status.discard)
+            self.log_status(f"{self.modelName} '{self.instance_name}': step from t = {current_time:.6g} s "
+                            f"over {step_size:g} s cannot be computed: {failure}", "discard")
             return False
         except Refused as refusal:
             self.refuse(str(refusal))
@@ -121,11 +124,11 @@ class Model(Fmi2Slave):
     def _variable(self, reference, fmi_type):
         variable = self._by_reference.get(reference)
         if variable is None:
-            raise Refused(f"value reference {reference} is unknown; this model has 0 to "
-                          f"{len(self._by_reference) - 1}")
-        if _FMI_TYPE[variable.kind] != fmi_type:
+            raise Refused(f"value reference {reference} is unknown; this model's are "
+                          f"{min(self._by_reference)} to {max(self._by_reference)}")
+        if self.FMI_TYPES[variable.kind] != fmi_type:
             raise Refused(f"{variable.name} (value reference {reference}) is of type "
-                          f"{_FMI_TYPE[variable.kind]}, not {fmi_type}")
+                          f"{self.FMI_TYPES[variable.kind]}, not {fmi_type}")
         return variable
 
     def refresh(self):
@@ -153,7 +156,7 @@ class Model(Fmi2Slave):
             try:
                 variable = self._variable(reference, fmi_type)
             except Refused as refusal:
-                self.refuse(f"fmi2Get{fmi_type}: {refusal}")
+                self.refuse(f"{self.FMI}Get{fmi_type}: {refusal}")
                 values.append(convert(0))
                 plan = None
                 continue
@@ -184,7 +187,7 @@ class Model(Fmi2Slave):
             try:
                 variable = self._settable(reference, fmi_type)
             except Refused as refusal:
-                self.refuse(f"fmi2Set{fmi_type}: {refusal}")
+                self.refuse(f"{self.FMI}Set{fmi_type}: {refusal}")
                 plan = None
                 continue
             if plan is not None and variable.kind != "Enumeration":
@@ -194,7 +197,7 @@ class Model(Fmi2Slave):
             value = convert(value)
             problem = variable.problem(value)
             if problem:
-                self.refuse(f"fmi2Set{fmi_type}: {problem}")
+                self.refuse(f"{self.FMI}Set{fmi_type}: {problem}")
                 continue
             self._store(variable, value)
             self._stale = True
@@ -218,26 +221,14 @@ class Model(Fmi2Slave):
     def _store(self, variable, value):
         setattr(self, variable.name, variable.items[value - 1] if variable.kind == "Enumeration" else value)
 
-    def get_real(self, vrs):
-        return self._read(vrs, "Real", float)
 
-    def get_integer(self, vrs):
-        return self._read(vrs, "Integer", int)
+_JOINED = {}
 
-    def get_boolean(self, vrs):
-        return self._read(vrs, "Boolean", bool)
 
-    def get_string(self, vrs):
-        return self._read(vrs, "String", str)
-
-    def set_real(self, vrs, values):
-        self._write(vrs, values, "Real", float)
-
-    def set_integer(self, vrs, values):
-        self._write(vrs, values, "Integer", int)
-
-    def set_boolean(self, vrs, values):
-        self._write(vrs, values, "Boolean", bool)
-
-    def set_string(self, vrs, values):
-        self._write(vrs, values, "String", str)
+def fmu_class(model_class, slave):
+    """The FMU class of a model class for one FMI version's slave class (``fmi2.Fmi2Slave`` or
+    ``fmi3.Fmi3Slave``): the two joined, the model first; one class per pair."""
+    if (model_class, slave) not in _JOINED:
+        _JOINED[model_class, slave] = type(model_class.__name__, (model_class, slave),
+                                           {"__doc__": model_class.__doc__, "__module__": model_class.__module__})
+    return _JOINED[model_class, slave]

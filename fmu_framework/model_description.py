@@ -9,6 +9,8 @@ import math
 import uuid
 import xml.etree.ElementTree as ET
 
+from .fmi2 import Fmi2Slave
+from .model import fmu_class
 from .units import PREFERRED_DISPLAY, UNITS
 
 # the order of the children of fmiModelDescription in the FMI 2.0 schema
@@ -34,7 +36,7 @@ def model_description(model_class, guid_seed, version):
     version : str
         The model version written into the XML.
     """
-    instance = model_class(instance_name="modelDescription", resources=None)
+    instance = fmu_class(model_class, Fmi2Slave)(instance_name="modelDescription", resources=None)
     instance.guid = uuid.uuid5(uuid.NAMESPACE_URL, f"gantry-crane-fmus/{model_class.__name__}/{guid_seed}")
     instance.version = version
     root = instance.to_xml()
@@ -97,7 +99,8 @@ def model_description(model_class, guid_seed, version):
     if outputs:
         listed = ET.SubElement(structure, "Outputs")
         for variable in outputs:
-            dependencies = " ".join(str(index[name]) for name in variable.depends_on)
+            dependencies = " ".join(str(index[name]) for name in variable.depends_on
+                                    if declared[name].causality == "input")
             ET.SubElement(listed, "Unknown", index=str(index[variable.name]), dependencies=dependencies)
         # outputs are initial="calculated" (pythonfmu's default), so they are initial unknowns;
         # no dependencies attribute: each may depend on every known at initialization

@@ -1,4 +1,4 @@
-"""The SI units the FMUs declare, as FMI 2.0 UnitDefinitions data."""
+"""The SI units the FMUs declare, as UnitDefinitions data (the same in FMI 2.0 and 3.0)."""
 import math
 
 DEGREE = 180.0 / math.pi
@@ -13,6 +13,7 @@ UNITS = {
     "m/s2": ({"m": 1, "s": -2}, ()),
     "rad": ({"rad": 1}, (("deg", DEGREE),)),
     "rad/s": ({"rad": 1, "s": -1}, (("deg/s", DEGREE),)),
+    "rad/s2": ({"rad": 1, "s": -2}, ()),
     "kg": ({"kg": 1}, ()),
     "N": ({"kg": 1, "m": 1, "s": -2}, ()),
     "N/m": ({"kg": 1, "s": -2}, ()),
@@ -24,3 +25,6 @@ UNITS = {
 
 #: the display unit a tool should show by default, where SI is awkward to read
 PREFERRED_DISPLAY = {"rad": "deg", "rad/s": "deg/s"}
+
+#: the unit of the time derivative of a state in each unit (model exchange's der(...) variables)
+DERIVATIVE_UNIT = {"m": "m/s", "m/s": "m/s2", "rad": "rad/s", "rad/s": "rad/s2"}

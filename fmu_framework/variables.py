@@ -34,7 +34,9 @@ class Variable:
     items : tuple of str
         The item names of an Enumeration, valued 1, 2, ...
     depends_on : tuple of str
-        For an output: the inputs it depends on directly (its feed-through).
+        For an output: the inputs it depends on directly (its feed-through) and, for a model with
+        continuous states, the states it is computed from (model exchange's knowns; FMI 2.0
+        co-simulation lists the inputs alone).
     """
 
     name: str

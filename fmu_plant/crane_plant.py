@@ -1,7 +1,8 @@
 """CranePlant: the gantry crane with friction, equations (5), (6) and (4), as an FMU.
 
 A thin adapter: the physics is ``crane.plant.state_derivative``, the integration
-``crane.integrate.advance``; the FMI side is ``fmu_framework.model.Model``.
+``crane.integrate.advance``; the FMI side is ``fmu_framework.model.Model``. In model exchange
+(FMI 3.0) the importer's solver integrates ``rates`` over the four ``STATES`` instead.
 """
 
 from crane import contract, integrate, plant
@@ -22,9 +23,11 @@ class CranePlant(model.Model):
         contract.actuator_force("input"),
         Variable("theta_dist", "input",
                  "swing disturbance (scenario G3): a displacement of the real load; each change of "
-                 "theta_dist is added to the swing angle at the start of the next step", 0.0, "rad"),
+                 "theta_dist is added to the swing angle at the start of the next step (model "
+                 "exchange: at the next event)", 0.0, "rad", variability="discrete"),
         *(contract.measurement(name, "output") for name in contract.MEASUREMENT_NAMES),
-        Variable("F_r", "output", "friction force of (4) at the current cart velocity (diagnostic)", 0.0, "N"),
+        Variable("F_r", "output", "friction force of (4) at the current cart velocity (diagnostic)", 0.0, "N",
+                 depends_on=("x_dot",)),
         *contract.crane_model("TESTBED"),
         *contract.friction_model("TESTBED"),
         Variable("x0", "parameter", "initial cart position", 0.0, "m", -1e4, 1e4),
@@ -35,6 +38,8 @@ class CranePlant(model.Model):
                  "local error tolerance of the sub-steps (relative, and absolute in SI units)", 1e-10, "1",
                  1e-14, 1e-3),
     )
+
+    STATES = contract.MEASUREMENT_NAMES  # x, x_dot, theta, theta_dot of (5), (6)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -48,15 +53,23 @@ class CranePlant(model.Model):
         self.x, self.x_dot, self.theta, self.theta_dot = self.state
         self.F_r = friction_force(self.x_dot, self.F_r0, self.epsilon, self.k_r)
 
-    def step(self, current_time, step_size):
+    def rates(self, state):
+        return plant.state_derivative(state, self.F_a, self.M, self.m, self.l, self.g, self.F_r0,
+                                      self.epsilon, self.k_r)
+
+    def event_update(self):
+        """Add the change of theta_dist since it was last applied to the swing angle."""
+        jump = self.theta_dist - self.theta_dist_applied
         x, x_dot, theta, theta_dot = self.state
-        theta += self.theta_dist - self.theta_dist_applied
-        args = (self.F_a, self.M, self.m, self.l, self.g, self.F_r0, self.epsilon, self.k_r)
+        self.state = (x, x_dot, theta + jump, theta_dot)
+        self.theta_dist_applied = self.theta_dist
+        return jump != 0.0
+
+    def step(self, current_time, step_size):
+        self.event_update()
         try:
-            state, _ = integrate.advance(lambda y: plant.state_derivative(y, *args),
-                                         (x, x_dot, theta, theta_dot), step_size,
-                                         self.rel_tol, self.rel_tol, MAX_SUBSTEPS)
+            state, _ = integrate.advance(self.rates, self.state, step_size, self.rel_tol, self.rel_tol,
+                                         MAX_SUBSTEPS)
         except integrate.IntegrationFailure as failure:  # also when the state stops being finite
             raise model.StepFailed(f"{failure} (F_a = {self.F_a:g} N, state {self.state})") from None
         self.state = state
-        self.theta_dist_applied = self.theta_dist

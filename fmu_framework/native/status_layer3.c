@@ -1,0 +1,1138 @@
+/*
+ * The status layer for FMI 3.0: a thin native library, for co-simulation and model exchange,
+ * that sits between the importer and pythonfmu3's export library. It keeps the FMI state
+ * machine of each instance and forwards the calls that are legal in it.
+ *
+ * Why: stock pythonfmu3 0.3.4 checks no call sequence, no argument and no array length, and has
+ * no way to answer fmi3Error. A Python exception becomes fmi3Fatal and releases the Python
+ * objects without forgetting them (its fmi3FreeInstance would release them again); a function it
+ * lacks throws a C++ exception out of a C function, which aborts the host (fmi3GetFloat32,
+ * fmi3GetClock, fmi3InstantiateScheduledExecution, ...); a wrong value reference or a wrong type
+ * is a Python exception, hence fatal; fmi3DoStep leaves eventHandlingNeeded and earlyReturn
+ * unwritten, and fmi3UpdateDiscreteStates two of its flags. A user's mistake (a negative mass, a
+ * NaN state, fmi3DoStep before initialization) must be answered with fmi3Error and a log line,
+ * and the instance must stay alive so that it can be freed or reset.
+ *
+ * Call sequences: each function has the mask of the states in which the FMI 3.0 standard
+ * (sections 2.3 "State Machine and Semantics", 3.2 "State Machine for Model Exchange" and 4.2
+ * "State Machine for Co-Simulation": the "Allowed Function Calls" of each state) allows it, as
+ * the Reference FMUs' fmi3Functions.c check them; where those allow more than the standard lists
+ * (fmi3Set{VariableType} in Terminated, fmi3SetTime in EventMode), the standard's lists are kept,
+ * and the numbers of states and event indicators may be asked in any state, as they allow.
+ * This FMU's co-simulation has no event mode, no intermediate update, no clocks and no
+ * configuration mode, so a co-simulation instance goes
+ * Instantiated -> InitializationMode -> StepMode -> Terminated, and a model exchange instance
+ * Instantiated -> InitializationMode -> EventMode <-> ContinuousTimeMode -> Terminated. A call
+ * outside its mask or of the other interface, a NULL array, an array length other than the
+ * FMU's, a value reference of no variable of the function's type, a step that does not start
+ * where the last one ended, an instantiation token of another build, or a function this FMU
+ * declares it lacks (FMU state, derivatives, clocks, ...) is answered with fmi3Error and a log
+ * line, and changes nothing. (The standard, 2.2.4, lets an importer only reset or free an
+ * instance after fmi3Error; a refusal here changes nothing, so the instance also keeps working,
+ * as the project's models expect.) After fmi3Fatal only fmi3FreeInstance is taken.
+ *
+ * Values: the Python side refuses a value by logging a message with status fmi3Error and
+ * returning normally. This layer gives pythonfmu3 its own logger callback, with the instance as
+ * its environment, so it sees every message of its instance during the call; a call during which
+ * an error was logged returns fmi3Error (or the inner status, if that is worse). The inner
+ * instance always logs (loggingOn, and fmi3SetDebugLogging is not forwarded: pythonfmu3 drops
+ * every message outside its category list, errors included), and this layer filters what reaches
+ * the importer: warnings, discards, errors and fatals always (as the Reference FMUs do), other
+ * messages only when the importer enabled logging for their category.
+ *
+ * What pythonfmu3 does not pass on, the layer tells the model (fmu_framework/fmi3.py) through two
+ * value references the modelDescription does not declare, so that an importer's use of them is
+ * refused like any unknown one: START_TIME_REFERENCE (fmi3SetFloat64 of the start time, at
+ * fmi3EnterInitializationMode) and MODE_REFERENCE (fmi3SetInt32 of the model-exchange mode the
+ * instance moves to).
+ *
+ * The inner library is binaries/<platform>/pythonfmu-export.<ext> beside this one. Before it is
+ * loaded, python_runtime.c makes sure a Python is in the process (a host that is not Python has
+ * none); both stay loaded for the life of the process.
+ */
+#ifndef _WIN32
+#define _GNU_SOURCE /* dladdr */
+#endif
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+#include "python_runtime.h"
+
+#ifdef _WIN32
+#include <windows.h>
+#define INNER_NAME L"pythonfmu-export.dll"
+typedef HMODULE LibHandle;
+/* loading is serialized: hosts may instantiate from several threads at once */
+static SRWLOCK loading = SRWLOCK_INIT;
+#define LOCK() AcquireSRWLockExclusive(&loading)
+#define UNLOCK() ReleaseSRWLockExclusive(&loading)
+#else
+#include <dlfcn.h>
+#include <pthread.h>
+#define INNER_NAME "pythonfmu-export.so"
+typedef void *LibHandle;
+static pthread_mutex_t loading = PTHREAD_MUTEX_INITIALIZER;
+#define LOCK() pthread_mutex_lock(&loading)
+#define UNLOCK() pthread_mutex_unlock(&loading)
+#endif
+
+#define MAX_CATEGORIES 16
+/* the layer's messages to the model; the numbers of fmu_framework/fmi3.py */
+#define START_TIME_REFERENCE 4294967295u
+#define MODE_REFERENCE 4294967294u
+enum { MODEL_EVENT_MODE = 1, MODEL_CONTINUOUS_TIME = 2 };
+#define MAX_MESSAGE 4096
+#define MAX_PATH_BYTES 4096
+#define MAX_DESCRIPTION (64 << 20) /* bytes of modelDescription.xml read at most */
+
+/* The functions of pythonfmu3's library that are forwarded to. */
+typedef struct {
+    fmi3InstantiateModelExchangeTYPE *InstantiateModelExchange;
+    fmi3InstantiateCoSimulationTYPE *InstantiateCoSimulation;
+    fmi3FreeInstanceTYPE *FreeInstance;
+    fmi3EnterInitializationModeTYPE *EnterInitializationMode;
+    fmi3ExitInitializationModeTYPE *ExitInitializationMode;
+    fmi3EnterEventModeTYPE *EnterEventMode;
+    fmi3TerminateTYPE *Terminate;
+    fmi3ResetTYPE *Reset;
+    fmi3GetFloat64TYPE *GetFloat64;
+    fmi3GetInt32TYPE *GetInt32;
+    fmi3GetInt64TYPE *GetInt64;
+    fmi3GetUInt64TYPE *GetUInt64;
+    fmi3GetBooleanTYPE *GetBoolean;
+    fmi3GetStringTYPE *GetString;
+    fmi3SetFloat64TYPE *SetFloat64;
+    fmi3SetInt32TYPE *SetInt32;
+    fmi3SetInt64TYPE *SetInt64;
+    fmi3SetUInt64TYPE *SetUInt64;
+    fmi3SetBooleanTYPE *SetBoolean;
+    fmi3SetStringTYPE *SetString;
+    fmi3UpdateDiscreteStatesTYPE *UpdateDiscreteStates;
+    fmi3EnterContinuousTimeModeTYPE *EnterContinuousTimeMode;
+    fmi3SetTimeTYPE *SetTime;
+    fmi3SetContinuousStatesTYPE *SetContinuousStates;
+    fmi3GetContinuousStateDerivativesTYPE *GetContinuousStateDerivatives;
+    fmi3GetEventIndicatorsTYPE *GetEventIndicators;
+    fmi3GetContinuousStatesTYPE *GetContinuousStates;
+    fmi3GetNominalsOfContinuousStatesTYPE *GetNominalsOfContinuousStates;
+    fmi3GetNumberOfEventIndicatorsTYPE *GetNumberOfEventIndicators;
+    fmi3GetNumberOfContinuousStatesTYPE *GetNumberOfContinuousStates;
+    fmi3DoStepTYPE *DoStep;
+} InnerApi;
+
+/* The states of an FMI 3.0 instance, one bit each so that a mask lists states. */
+enum {
+    INSTANTIATED = 1 << 0,
+    INITIALIZATION = 1 << 1,
+    EVENT_MODE = 1 << 2,      /* model exchange */
+    CONTINUOUS_TIME = 1 << 3, /* model exchange */
+    STEP_MODE = 1 << 4,       /* co-simulation */
+    TERMINATED = 1 << 5,
+    FATAL = 1 << 6,           /* pythonfmu3 released the Python instance: only fmi3FreeInstance is safe */
+};
+#define N_STATES 7
+/* their names in the standard's state machines */
+static const char *const STATE_NAMES[N_STATES] = {"Instantiated", "InitializationMode", "EventMode",
+                                                  "ContinuousTimeMode", "StepMode", "Terminated", "Fatal"};
+#define LIVE (INSTANTIATED | INITIALIZATION | EVENT_MODE | CONTINUOUS_TIME | STEP_MODE | TERMINATED)
+#define RUNNING (INITIALIZATION | EVENT_MODE | CONTINUOUS_TIME | STEP_MODE) /* a run that endRun terminates */
+#define GETTABLE LIVE
+#define SETTABLE (INSTANTIATED | INITIALIZATION | EVENT_MODE | STEP_MODE)
+#define SETTABLE_FLOAT64 (SETTABLE | CONTINUOUS_TIME) /* continuous inputs and states */
+#define EVALUATED (INITIALIZATION | EVENT_MODE | CONTINUOUS_TIME | TERMINATED) /* states, derivatives, indicators */
+
+/* The interfaces, one bit each: an instance has one kind, a function allows a mask of them. */
+enum { CS = 1, ME = 2, ANY = CS | ME };
+
+/* The variable types of FMI 3.0, as elements of <ModelVariables>. */
+enum { T_FLOAT32, T_FLOAT64, T_INT8, T_UINT8, T_INT16, T_UINT16, T_INT32, T_UINT32, T_INT64, T_UINT64, T_BOOLEAN,
+       T_STRING, T_BINARY, T_CLOCK, T_ENUMERATION, N_TYPES };
+static const char *const TYPE_NAMES[N_TYPES] = {"Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32",
+                                                "UInt32", "Int64", "UInt64", "Boolean", "String", "Binary", "Clock",
+                                                "Enumeration"};
+
+typedef struct {
+    fmi3ValueReference valueReference;
+    int type;
+} Variable;
+
+typedef struct {
+    fmi3Instance inner;
+    fmi3InstanceEnvironment environment;  /* the importer's */
+    fmi3LogMessageCallback logMessage;    /* the importer's; may be NULL */
+    char *instanceName;
+    int kind;                             /* the interface it was instantiated for: CS or ME */
+    int loggingOn;                        /* for the categories not listed below */
+    size_t nCategories;                   /* categories switched by fmi3SetDebugLogging */
+    char *categories[MAX_CATEGORIES];
+    int categoryOn[MAX_CATEGORIES];
+    int errorLogged;                      /* an fmi3Error was logged during the current call */
+    int state;
+    int discarded;                        /* the last fmi3DoStep returned fmi3Discard */
+    fmi3Float64 startTime, stopTime;      /* [s] from fmi3EnterInitializationMode */
+    int stopTimeDefined;
+    fmi3Float64 time;                     /* [s] CS: where the next step must start; ME: the last fmi3SetTime */
+    fmi3Float64 earliest;                 /* [s] ME: the start or the last event, before which time cannot go */
+    size_t nx, nz;                        /* ME: the inner's numbers of continuous states and event indicators */
+} Layer;
+
+static LibHandle innerLib = NULL;
+static int ready = 0;                        /* innerLib is loaded and api complete */
+static InnerApi api;
+static int identified = 0;                   /* the fields below are read */
+static char modelIdentifier[256] = "FMU";    /* this library's file name without its extension */
+static char folder[MAX_PATH_BYTES] = "";     /* this library's folder, ending in a separator (UTF-8) */
+#ifdef _WIN32
+static wchar_t folderW[MAX_PATH] = L"";
+#endif
+static char token[256] = "";                 /* from the modelDescription.xml two folders up; "" if unread */
+static int declared = ANY;                   /* the interfaces it declares (both if unread) */
+static Variable *variables = NULL;           /* its variables, by value reference; NULL if unread */
+static size_t nVariables = 0;
+static char python[MAX_PATH_BYTES + 256] = ""; /* which Python the FMU runs in, and how it was found */
+
+static void *lookup(const char *name) {
+#ifdef _WIN32
+    return (void *)GetProcAddress(innerLib, name);
+#else
+    return dlsym(innerLib, name);
+#endif
+}
+
+/* --- modelDescription.xml: the instantiation token, the interfaces, the variables' types --- */
+
+/* The end ('>') of the tag that ``p`` is in, skipping quoted attribute values; NULL if none. */
+static const char *tagEnd(const char *p) {
+    char quote = 0;
+    for (; *p; p++) {
+        if (quote) {
+            if (*p == quote) quote = 0;
+        } else if (*p == '"' || *p == '\'') {
+            quote = *p;
+        } else if (*p == '>') {
+            return p;
+        }
+    }
+    return NULL;
+}
+
+static int isNameChar(char c) {
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == ':' ||
+           c == '-' || c == '.';
+}
+
+/* Copies the value of attribute ``name`` of the tag [tag, end) into ``out``; 0 if it has none. */
+static int attribute(const char *tag, const char *end, const char *name, char *out, size_t size) {
+    const char *p = tag + 1;
+    while (p < end && isNameChar(*p)) p++; /* the element's name */
+    while (p < end) {
+        while (p < end && !isNameChar(*p)) p++;
+        const char *key = p;
+        while (p < end && isNameChar(*p)) p++;
+        size_t length = (size_t)(p - key);
+        while (p < end && (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n')) p++;
+        if (p >= end || *p != '=') continue;
+        p++;
+        while (p < end && (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n')) p++;
+        if (p >= end || (*p != '"' && *p != '\'')) return 0;
+        char quote = *p++;
+        const char *value = p;
+        while (p < end && *p != quote) p++;
+        if (length == strlen(name) && strncmp(key, name, length) == 0) {
+            size_t n = (size_t)(p - value);
+            if (n >= size) return 0;
+            memcpy(out, value, n);
+            out[n] = '\0';
+            return 1;
+        }
+        p++;
+    }
+    return 0;
+}
+
+/* The start of element ``name`` in [from, to), NULL if there is none. */
+static const char *element(const char *from, const char *to, const char *name) {
+    size_t n = strlen(name);
+    for (const char *p = strchr(from, '<'); p && p < to; p = strchr(p + 1, '<'))
+        if (strncmp(p + 1, name, n) == 0 && !isNameChar(p[1 + n])) return p;
+    return NULL;
+}
+
+static int byValueReference(const void *a, const void *b) {
+    fmi3ValueReference x = ((const Variable *)a)->valueReference, y = ((const Variable *)b)->valueReference;
+    return x < y ? -1 : x > y;
+}
+
+/* Reads this FMU's instantiation token, interfaces and variables from the modelDescription.xml
+   of the extracted FMU (two folders above the binary). An importer that did not extract it there
+   gets no token, interface or value reference check. */
+static void readModelDescription(FILE *file) {
+    if (!file) return;
+    size_t capacity = 1 << 16, n = 0, got;
+    char *text = (char *)malloc(capacity);
+    while (text && (got = fread(text + n, 1, capacity - 1 - n, file)) > 0) {
+        n += got;
+        if (n + 1 == capacity) {
+            char *larger = capacity < MAX_DESCRIPTION ? (char *)realloc(text, 2 * capacity) : NULL;
+            if (!larger) { free(text); text = NULL; break; }
+            text = larger;
+            capacity *= 2;
+        }
+    }
+    fclose(file);
+    if (!text) return;
+    text[n] = '\0';
+    const char *end = text + n;
+    const char *root = element(text, end, "fmiModelDescription");
+    const char *rootEnd = root ? tagEnd(root) : NULL;
+    if (!rootEnd || !attribute(root, rootEnd, "instantiationToken", token, sizeof(token))) {
+        free(text);
+        return;
+    }
+    declared = (element(rootEnd, end, "CoSimulation") ? CS : 0) | (element(rootEnd, end, "ModelExchange") ? ME : 0);
+    const char *list = element(rootEnd, end, "ModelVariables");
+    const char *listEnd = list ? strstr(list, "</ModelVariables>") : NULL;
+    size_t count = 0, room = 64;
+    Variable *found = list && listEnd ? (Variable *)malloc(room * sizeof(Variable)) : NULL;
+    for (const char *p = found ? strchr(list + 1, '<') : NULL; p && p < listEnd; p = strchr(p + 1, '<')) {
+        if (strncmp(p, "<!--", 4) == 0) {
+            p = strstr(p, "-->");
+            if (!p) break;
+            continue;
+        }
+        int type = -1;
+        for (int t = 0; t < N_TYPES && type < 0; t++) {
+            size_t length = strlen(TYPE_NAMES[t]);
+            if (strncmp(p + 1, TYPE_NAMES[t], length) == 0 && !isNameChar(p[1 + length])) type = t;
+        }
+        const char *close = type >= 0 ? tagEnd(p) : NULL;
+        char value[32];
+        if (!close || !attribute(p, close, "valueReference", value, sizeof(value))) continue;
+        if (count == room) {
+            Variable *larger = (Variable *)realloc(found, 2 * room * sizeof(Variable));
+            if (!larger) { free(found); found = NULL; break; }
+            found = larger;
+            room *= 2;
+        }
+        found[count].valueReference = (fmi3ValueReference)strtoul(value, NULL, 10);
+        found[count].type = type;
+        count++;
+    }
+    if (found) {
+        qsort(found, count, sizeof(Variable), byValueReference);
+        variables = found;
+        nVariables = count;
+    }
+    free(text);
+}
+
+/* The type of the variable with value reference ``vr``, -1 if it has none; N_TYPES if the
+   variables are unknown. */
+static int typeOf(fmi3ValueReference vr) {
+    if (!variables) return N_TYPES;
+    Variable key = {vr, 0};
+    const Variable *found = (const Variable *)bsearch(&key, variables, nVariables, sizeof(Variable), byValueReference);
+    return found ? found->type : -1;
+}
+
+/* --- loading --- */
+
+#ifndef _WIN32
+/* One copy of pythonfmu3's library per process. An importer that extracts the FMU afresh for
+   every run (fmpy's simulate_fmu does) loads a new copy of it each time from another folder;
+   hundreds of copies in one process ended, now and then, in a heap corruption at exit. The
+   first copy's path is kept in an environment variable named by a hash of the library's bytes
+   (so only an identical library is shared), and later loads take that copy if this process
+   has it loaded (RTLD_NOLOAD: the file itself may be gone). */
+static void *loadShared(const char *path) {
+    FILE *file = fopen(path, "rb");
+    if (!file) return dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);  /* dlerror() then says why */
+    unsigned long long hash = 14695981039346656037ULL;  /* FNV-1a, 64 bits */
+    unsigned char block[65536];
+    size_t n;
+    while ((n = fread(block, 1, sizeof(block), file)) > 0)
+        for (size_t i = 0; i < n; i++) hash = (hash ^ block[i]) * 1099511628211ULL;
+    fclose(file);
+    char name[64];
+    snprintf(name, sizeof(name), "GANTRY_CRANE_FMUS_PYTHONFMU_%016llx", hash);
+    const char *first = getenv(name);
+    void *library = first ? dlopen(first, RTLD_NOW | RTLD_LOCAL | RTLD_NOLOAD) : NULL;
+    if (library) return library;
+    /* never unloaded: its interpreter state outlives this layer, which a host may unload */
+    library = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
+    if (library) setenv(name, path, 1);
+    return library;
+}
+#endif
+
+/* Finds this library's folder and name and reads the modelDescription.xml; returns an error
+   text or NULL. The caller holds the loading lock. */
+static const char *identify(void) {
+    static const char *problem = NULL;
+    if (identified) return problem;
+    identified = 1;
+#ifdef _WIN32
+    static wchar_t path[MAX_PATH];
+    HMODULE self = NULL;
+    if (!GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                            (LPCWSTR)(void *)&identify, &self))
+        return problem = "cannot find the folder of the FMU's binary";
+    DWORD n = GetModuleFileNameW(self, path, MAX_PATH);
+    if (n == 0 || n >= MAX_PATH) return problem = "the path of the FMU's binary is too long";
+    wchar_t *slash = wcsrchr(path, L'\\');
+    if (!slash || (size_t)(slash - path) + 1 + wcslen(L"..\\..\\modelDescription.xml") + wcslen(INNER_NAME) >= MAX_PATH)
+        return problem = "the path of the FMU's binary is too long";
+    wchar_t *dot = wcsrchr(slash, L'.');
+    if (dot) *dot = L'\0';
+    WideCharToMultiByte(CP_UTF8, 0, slash + 1, -1, modelIdentifier, sizeof(modelIdentifier), NULL, NULL);
+    slash[1] = L'\0';
+    wcscpy(folderW, path);
+    WideCharToMultiByte(CP_UTF8, 0, folderW, -1, folder, sizeof(folder), NULL, NULL);
+    wcscpy(slash + 1, L"..\\..\\modelDescription.xml");
+    readModelDescription(_wfopen(path, L"rb"));
+#else
+    static char path[MAX_PATH_BYTES];
+    Dl_info info;
+    if (!dladdr((void *)&identify, &info) || !info.dli_fname)
+        return problem = "cannot find the folder of the FMU's binary";
+    const char *slash = strrchr(info.dli_fname, '/');
+    size_t dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
+    if (dir + strlen("../../modelDescription.xml") + strlen(INNER_NAME) + 1 > sizeof(path))
+        return problem = "the path of the FMU's binary is too long";
+    snprintf(modelIdentifier, sizeof(modelIdentifier), "%s", info.dli_fname + dir);
+    char *dot = strrchr(modelIdentifier, '.');
+    if (dot) *dot = '\0';
+    memcpy(folder, info.dli_fname, dir);
+    folder[dir] = '\0';
+    snprintf(path, sizeof(path), "%s../../modelDescription.xml", folder);
+    readModelDescription(fopen(path, "rb"));
+#endif
+    return NULL;
+}
+
+/* Loads a Python and the inner library from the folder of this one; returns an error text or
+   NULL. The caller holds the loading lock. */
+static const char *loadInner(void) {
+    if (ready) return NULL;
+    const char *problem;
+    if ((problem = identify())) return problem;
+    if (!innerLib) {
+        if ((problem = pythonEnsure(folder, python, sizeof(python)))) return problem;
+#ifdef _WIN32
+        wchar_t path[MAX_PATH];
+        wcscpy(path, folderW);
+        wcscat(path, INNER_NAME);
+        innerLib = LoadLibraryExW(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
+        if (!innerLib) return "cannot load binaries/x86_64-windows/pythonfmu-export.dll beside this one";
+        HMODULE pinned; /* never unloaded: its interpreter state outlives this layer, which a host may unload */
+        GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_PIN, path, &pinned);
+#else
+        char path[MAX_PATH_BYTES];
+        snprintf(path, sizeof(path), "%s%s", folder, INNER_NAME);
+        /* RTLD_LOCAL keeps the inner library's fmi3 names out of the global scope (see status_layer.c) */
+        innerLib = loadShared(path);
+        if (!innerLib) {
+            static char reason[MAX_PATH_BYTES + 256];
+            snprintf(reason, sizeof(reason), "%s", dlerror());
+            return reason;
+        }
+#endif
+    }
+#define LOOKUP(name) \
+    if (!(api.name = (fmi3##name##TYPE *)lookup("fmi3" #name))) return "pythonfmu-export lacks fmi3" #name;
+    LOOKUP(InstantiateModelExchange) LOOKUP(InstantiateCoSimulation) LOOKUP(FreeInstance)
+    LOOKUP(EnterInitializationMode) LOOKUP(ExitInitializationMode) LOOKUP(EnterEventMode) LOOKUP(Terminate)
+    LOOKUP(Reset) LOOKUP(GetFloat64) LOOKUP(GetInt32) LOOKUP(GetInt64) LOOKUP(GetUInt64) LOOKUP(GetBoolean)
+    LOOKUP(GetString) LOOKUP(SetFloat64) LOOKUP(SetInt32) LOOKUP(SetInt64) LOOKUP(SetUInt64) LOOKUP(SetBoolean)
+    LOOKUP(SetString) LOOKUP(UpdateDiscreteStates) LOOKUP(EnterContinuousTimeMode) LOOKUP(SetTime)
+    LOOKUP(SetContinuousStates) LOOKUP(GetContinuousStateDerivatives) LOOKUP(GetEventIndicators)
+    LOOKUP(GetContinuousStates) LOOKUP(GetNominalsOfContinuousStates) LOOKUP(GetNumberOfEventIndicators)
+    LOOKUP(GetNumberOfContinuousStates) LOOKUP(DoStep)
+#undef LOOKUP
+    ready = 1;
+    return NULL;
+}
+
+/* --- logging --- */
+
+/* The category of a message that came without one (pythonfmu3's own messages). */
+static fmi3String categoryOf(fmi3Status status, fmi3String category) {
+    static const char *const BY_STATUS[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
+                                            "logStatusFatal"};
+    if (category && category[0]) return category;
+    return status >= fmi3OK && status <= fmi3Fatal ? BY_STATUS[status] : "logAll";
+}
+
+static int categoryEnabled(const Layer *l, fmi3String category) {
+    for (size_t i = 0; i < l->nCategories; i++)
+        if (strcmp(l->categories[i], category) == 0) return l->categoryOn[i];
+    return l->loggingOn;
+}
+
+static void emit(fmi3LogMessageCallback logMessage, fmi3InstanceEnvironment environment, fmi3Status status,
+                 fmi3String category, const char *text) {
+    if (logMessage) logMessage(environment, status, categoryOf(status, category), text);
+}
+
+static void forward(const Layer *l, fmi3Status status, fmi3String category, const char *text) {
+    emit(l->logMessage, l->environment, status, category, text);
+}
+
+/* Logs "<model> '<instance>': <function>: <reason>" at fmi3Error and returns fmi3Error. */
+static fmi3Status refuse(const Layer *l, const char *function, const char *format, ...) {
+    char reason[MAX_MESSAGE], text[MAX_MESSAGE];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(reason, sizeof(reason), format, args);
+    va_end(args);
+    snprintf(text, sizeof(text), "%s '%s': %s: %s", modelIdentifier, l->instanceName, function, reason);
+    forward(l, fmi3Error, "logStatusError", text);
+    return fmi3Error;
+}
+
+/* The logger of the inner instance; its environment is the Layer. */
+static void innerLogger(fmi3InstanceEnvironment environment, fmi3Status status, fmi3String category,
+                        fmi3String message) {
+    Layer *l = (Layer *)environment;
+    category = categoryOf(status, category);
+    if (status >= fmi3Error) l->errorLogged = 1;
+    if (status >= fmi3Warning || categoryEnabled(l, category)) forward(l, status, category, message ? message : "");
+}
+
+/* --- states --- */
+
+/* The states of a mask in words: "state A", "states A, B or C". */
+static void describe(int mask, char *out, size_t size) {
+    size_t count = 0, total = 0, used;
+    for (int bit = 0; bit < N_STATES; bit++) total += (mask >> bit) & 1;
+    used = (size_t)snprintf(out, size, total == 1 ? "state " : "states ");
+    for (int bit = 0; bit < N_STATES && used < size; bit++) {
+        if (!((mask >> bit) & 1)) continue;
+        const char *joint = count == 0 ? "" : (count + 1 == total ? " or " : ", ");
+        used += (size_t)snprintf(out + used, size - used, "%s%s", joint, STATE_NAMES[bit]);
+        count++;
+    }
+}
+
+/* fmi3OK if the instance may take ``function`` in its state and interface, else the refusal. */
+static fmi3Status allowed(Layer *l, const char *function, int mask, int kinds) {
+    l->errorLogged = 0;
+    if (l->state == FATAL)
+        return refuse(l, function, "refused: an earlier call ended with fmi3Fatal (see the log); only "
+                      "fmi3FreeInstance can be called now, then instantiate the FMU anew");
+    if (!(l->kind & kinds))
+        return refuse(l, function, l->kind == CS
+                      ? "a Model Exchange function, but this instance is for Co-Simulation "
+                        "(fmi3InstantiateCoSimulation), which here has no event mode, continuous states or event "
+                        "indicators"
+                      : "a Co-Simulation function, but this instance is for Model Exchange "
+                        "(fmi3InstantiateModelExchange)");
+    if (l->state & mask) return fmi3OK;
+    char states[512];
+    describe(mask, states, sizeof(states));
+    const char *current = STATE_NAMES[0];
+    for (int bit = 0; bit < N_STATES; bit++)
+        if (l->state == 1 << bit) current = STATE_NAMES[bit];
+    return refuse(l, function, "illegal call sequence: the instance is in state %s%s; %s is allowed only in %s",
+                  current, l->discarded && l->state == STEP_MODE ? " (the last fmi3DoStep returned fmi3Discard)" : "",
+                  function, states);
+}
+
+/* The status of a forwarded call: the inner one, fmi3Error if an error was logged meanwhile;
+   fmi3Fatal ends the instance. */
+static fmi3Status settle(Layer *l, const char *function, fmi3Status status) {
+    if (l->errorLogged && status < fmi3Error) status = fmi3Error;
+    l->errorLogged = 0;
+    if (status == fmi3Fatal && l->state != FATAL) {
+        l->state = FATAL;
+        char text[MAX_MESSAGE];
+        snprintf(text, sizeof(text), "%s '%s': %s ended the instance with fmi3Fatal (the model's exception is "
+                 "above); free it (fmi3FreeInstance) and instantiate the FMU anew", modelIdentifier,
+                 l->instanceName, function);
+        forward(l, fmi3Fatal, "logStatusFatal", text);
+    }
+    return status;
+}
+
+static fmi3Status worse(fmi3Status a, fmi3Status b) { return a > b ? a : b; }
+
+static void freeCategories(Layer *l) {
+    for (size_t i = 0; i < l->nCategories; i++) free(l->categories[i]);
+    l->nCategories = 0;
+}
+
+/* --- instances --- */
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+/* What both instantiation functions do; ``problem`` is an argument refused by the caller. */
+static Layer *instantiate(const char *function, int kind, fmi3String instanceName, fmi3String instantiationToken,
+                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                          fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage, const char *problem) {
+    const char *name = instanceName ? instanceName : "";
+    LOCK();
+    const char *failure = loadInner();
+    UNLOCK();
+    char reason[2 * MAX_MESSAGE];
+    int tokenProblem = 0;
+    if (failure) {
+        snprintf(reason, sizeof(reason), "cannot load the Python FMU library: %s", failure);
+        problem = reason;
+    }
+    if (!failure && (!instanceName || !instanceName[0]))
+        problem = "instanceName is NULL or empty; it must be a non-empty string";
+    else if (!failure && !(declared & kind))
+        problem = kind == CS ? "this FMU declares no <CoSimulation> interface"
+                             : "this FMU declares no <ModelExchange> interface";
+    else if (!failure && token[0] && (!instantiationToken || strcmp(instantiationToken, token) != 0)) {
+        problem = "the instantiation token is not this FMU's: the importer read the modelDescription.xml of another "
+                  "build of the FMU; import the FMU again";
+        tokenProblem = 1;
+    } else if (!failure && !problem && !resourcePath)
+        problem = "resourcePath is NULL; this FMU runs its Python model from its resources folder";
+    if (problem) {
+        char text[3 * MAX_MESSAGE];
+        if (tokenProblem)
+            snprintf(text, sizeof(text), "%s '%s': %s: %s (token given: %s, this FMU's: %s)", modelIdentifier, name,
+                     function, problem, instantiationToken ? instantiationToken : "NULL", token);
+        else
+            snprintf(text, sizeof(text), "%s '%s': %s: %s", modelIdentifier, name, function, problem);
+        emit(logMessage, environment, fmi3Error, "logStatusError", text);
+        return NULL;
+    }
+    if (loggingOn) {
+        char text[2 * MAX_MESSAGE];
+        snprintf(text, sizeof(text), "%s '%s': %s: runs in %s", modelIdentifier, name, function, python);
+        emit(logMessage, environment, fmi3OK, "logAll", text);
+    }
+    Layer *l = (Layer *)calloc(1, sizeof(Layer));
+    if (!l) return NULL;
+    l->environment = environment;
+    l->logMessage = logMessage;
+    l->instanceName = (char *)malloc(strlen(instanceName) + 1);
+    if (!l->instanceName) { free(l); return NULL; }
+    strcpy(l->instanceName, instanceName);
+    l->kind = kind;
+    l->loggingOn = loggingOn ? 1 : 0;
+    l->state = INSTANTIATED;
+    /* the inner instance always logs, to this layer */
+    if (kind == ME)
+        l->inner = api.InstantiateModelExchange(instanceName, instantiationToken, resourcePath, visible, fmi3True, l,
+                                                innerLogger);
+    else
+        l->inner = api.InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible, fmi3True,
+                                               fmi3False, fmi3False, NULL, 0, l, innerLogger, NULL);
+    if (l->inner && kind == ME) {
+        /* the lengths of the state and indicator arrays, which pythonfmu3 does not check */
+        fmi3Status status = settle(l, function, api.GetNumberOfContinuousStates(l->inner, &l->nx));
+        if (status <= fmi3Warning) status = settle(l, function, api.GetNumberOfEventIndicators(l->inner, &l->nz));
+        if (status > fmi3Warning) {
+            refuse(l, function, "cannot ask the model for its numbers of continuous states and event indicators");
+            if (l->state != FATAL) api.FreeInstance(l->inner); /* else left allocated: see fmi3FreeInstance */
+            l->inner = NULL;
+        }
+    }
+    if (!l->inner) {
+        free(l->instanceName);
+        free(l);
+        return NULL;
+    }
+    l->errorLogged = 0;
+    return l;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+    return instantiate("fmi3InstantiateModelExchange", ME, instanceName, instantiationToken, resourcePath, visible,
+                       loggingOn, instanceEnvironment, logMessage, NULL);
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
+                                         fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                         fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+                                         const fmi3ValueReference requiredIntermediateVariables[],
+                                         size_t nRequiredIntermediateVariables,
+                                         fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage,
+                                         fmi3IntermediateUpdateCallback intermediateUpdate) {
+    /* steps never return early (earlyReturnAllowed is not needed) and never call back */
+    (void)earlyReturnAllowed;
+    (void)requiredIntermediateVariables;
+    (void)intermediateUpdate;
+    const char *problem = NULL;
+    if (eventModeUsed)
+        problem = "eventModeUsed = true, but this FMU's Co-Simulation has no event mode (hasEventMode=\"false\")";
+    else if (nRequiredIntermediateVariables > 0)
+        problem = "requiredIntermediateVariables are given, but this FMU has no intermediate update (no variable "
+                  "declares intermediateUpdate=\"true\")";
+    return instantiate("fmi3InstantiateCoSimulation", CS, instanceName, instantiationToken, resourcePath, visible,
+                       loggingOn, instanceEnvironment, logMessage, problem);
+}
+
+/* pythonfmu3 throws a C++ exception out of its fmi3InstantiateScheduledExecution, which aborts
+   the host: this one only says no. */
+fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
+                                               fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                               fmi3InstanceEnvironment instanceEnvironment,
+                                               fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+                                               fmi3LockPreemptionCallback lockPreemption,
+                                               fmi3UnlockPreemptionCallback unlockPreemption) {
+    (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
+    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
+    LOCK();
+    identify();
+    UNLOCK();
+    char text[MAX_MESSAGE];
+    snprintf(text, sizeof(text), "%s '%s': fmi3InstantiateScheduledExecution: not supported: this FMU declares "
+             "Co-Simulation and Model Exchange only, no <ScheduledExecution>", modelIdentifier,
+             instanceName ? instanceName : "");
+    emit(logMessage, instanceEnvironment, fmi3Error, "logStatusError", text);
+    return NULL;
+}
+
+/* pythonfmu3 drops its Python instance on fmi3Reset and fmi3FreeInstance without calling the
+   model's terminate, and the garbage collector frees it some time later. A model that holds an
+   outside resource (the testbed bridge: a drive under force) releases it in terminate, so an
+   instance that initialized and was not terminated is terminated first. */
+static void endRun(Layer *l) {
+    if (l->state & RUNNING) {
+        settle(l, "fmi3Terminate", api.Terminate(l->inner));
+        if (l->state != FATAL) l->state = TERMINATED;
+    }
+}
+
+void fmi3FreeInstance(fmi3Instance instance) {
+    Layer *l = (Layer *)instance;
+    if (!l) return;
+    /* After a Python exception pythonfmu3 has released its Python objects (cleanPyObject) without
+       forgetting them, and its fmi3FreeInstance would release them again and read the freed log
+       queue (the heap is corrupted, the host crashes later). Its small C++ instance is left
+       allocated instead. */
+    l->errorLogged = 0;
+    endRun(l);
+    if (l->state != FATAL) api.FreeInstance(l->inner); /* flushes the model's last messages to this layer */
+    freeCategories(l);
+    free(l->instanceName);
+    free(l);
+}
+
+/* The start of every function of an instance: a NULL instance, or one in a state or interface
+   outside the masks, is refused. */
+#define BEGIN(name, mask, kinds)                                                  \
+    Layer *l = (Layer *)instance;                                                 \
+    if (!l) return fmi3Error;                                                     \
+    if (allowed(l, "fmi3" #name, mask, kinds) != fmi3OK) return fmi3Error;
+
+/* Logging is switched here, never in pythonfmu3 (see the top of this file). As the standard
+   defines it: with no categories loggingOn applies to all of them, else to the listed ones. */
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
+                               const fmi3String categories[]) {
+    BEGIN(SetDebugLogging, LIVE, ANY)
+    if (nCategories == 0) {
+        freeCategories(l);
+        l->loggingOn = loggingOn ? 1 : 0;
+        return fmi3OK;
+    }
+    if (!categories) return refuse(l, "fmi3SetDebugLogging", "categories is NULL with nCategories = %zu", nCategories);
+    for (size_t i = 0; i < nCategories; i++) {
+        if (!categories[i]) return refuse(l, "fmi3SetDebugLogging", "categories[%zu] is NULL", i);
+        size_t j = 0;
+        while (j < l->nCategories && strcmp(l->categories[j], categories[i]) != 0) j++;
+        if (j == l->nCategories) {
+            if (j == MAX_CATEGORIES)
+                return refuse(l, "fmi3SetDebugLogging", "more than %d different categories", MAX_CATEGORIES);
+            if (!(l->categories[j] = (char *)malloc(strlen(categories[i]) + 1))) return fmi3Error;
+            strcpy(l->categories[j], categories[i]);
+            l->nCategories++;
+        }
+        l->categoryOn[j] = loggingOn ? 1 : 0;
+    }
+    return fmi3OK;
+}
+
+/* A forwarded state change: the instance moves to ``next`` if the inner call succeeded. pythonfmu3
+   does not tell the model of model exchange's modes: the layer does. */
+static fmi3Status move(Layer *l, const char *function, fmi3Status status, int next) {
+    status = settle(l, function, status);
+    if (status <= fmi3Warning && (next == EVENT_MODE || next == CONTINUOUS_TIME)) {
+        const fmi3ValueReference reference = MODE_REFERENCE;
+        const fmi3Int32 mode = next == EVENT_MODE ? MODEL_EVENT_MODE : MODEL_CONTINUOUS_TIME;
+        status = worse(status, settle(l, function, api.SetInt32(l->inner, &reference, 1, &mode, 1)));
+    }
+    if (status <= fmi3Warning) l->state = next;
+    return status;
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    BEGIN(EnterInitializationMode, INSTANTIATED, ANY)
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime)))
+        return refuse(l, "fmi3EnterInitializationMode", "startTime = %g s, stopTime = %g s: the start must be finite "
+                      "and the stop, if defined, not before it", startTime, stopTime);
+    fmi3Status status = settle(l, "fmi3EnterInitializationMode",
+                               api.EnterInitializationMode(l->inner, toleranceDefined, tolerance, startTime,
+                                                           stopTimeDefined, stopTime));
+    /* pythonfmu3 passes no start time to the model (nor calls its setup_experiment): the layer tells it */
+    if (status <= fmi3Warning) {
+        const fmi3ValueReference reference = START_TIME_REFERENCE;
+        status = worse(status, settle(l, "fmi3EnterInitializationMode",
+                                      api.SetFloat64(l->inner, &reference, 1, &startTime, 1)));
+    }
+    if (status <= fmi3Warning) {
+        l->state = INITIALIZATION;
+        l->startTime = l->time = l->earliest = startTime;
+        l->stopTimeDefined = stopTimeDefined ? 1 : 0;
+        l->stopTime = stopTime;
+    }
+    return status;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    BEGIN(ExitInitializationMode, INITIALIZATION, ANY)
+    /* refused (e.g. a testbed that does not answer): the instance stays in initialization mode */
+    return move(l, "fmi3ExitInitializationMode", api.ExitInitializationMode(l->inner),
+                l->kind == ME ? EVENT_MODE : STEP_MODE);
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    BEGIN(Terminate, EVENT_MODE | CONTINUOUS_TIME | STEP_MODE, ANY)
+    fmi3Status status = settle(l, "fmi3Terminate", api.Terminate(l->inner));
+    if (status != fmi3Fatal) l->state = TERMINATED;
+    return status;
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    BEGIN(Reset, LIVE, ANY)
+    endRun(l);
+    if (l->state == FATAL) return fmi3Fatal;
+    fmi3Status status = move(l, "fmi3Reset", api.Reset(l->inner), INSTANTIATED);
+    if (l->state == INSTANTIATED) {
+        l->discarded = 0;
+        l->startTime = l->time = l->earliest = 0.0;
+        l->stopTimeDefined = 0;
+    }
+    return status;
+}
+
+/* --- variables --- */
+
+/* fmi3OK if the arrays of a getter or setter fit this FMU's scalar variables of ``type``. */
+static fmi3Status checkAccess(Layer *l, const char *function, int type, const fmi3ValueReference vr[], size_t nvr,
+                              int haveValues, size_t nValues) {
+    if (nvr > 0 && (!vr || !haveValues))
+        return refuse(l, function, "%s is NULL with nValueReferences = %zu", !vr ? "valueReferences" : "values", nvr);
+    if (nValues != nvr)
+        return refuse(l, function, "nValues = %zu but nValueReferences = %zu: this FMU has scalar variables only, so "
+                      "the two must be equal", nValues, nvr);
+    for (size_t i = 0; i < nvr; i++) {
+        int actual = typeOf(vr[i]);
+        if (actual == type || actual == N_TYPES || (type == T_INT64 && actual == T_ENUMERATION)) continue;
+        if (actual < 0)
+            return refuse(l, function, "valueReferences[%zu] = %u: this FMU has no variable with this value reference",
+                          i, (unsigned)vr[i]);
+        return refuse(l, function, "valueReferences[%zu] = %u is a variable of type %s, not %s", i, (unsigned)vr[i],
+                      TYPE_NAMES[actual], TYPE_NAMES[type]);
+    }
+    return fmi3OK;
+}
+
+/* fmi3SetString: pythonfmu3 would pass a NULL string on to the model as None. */
+static fmi3Status checkStrings(Layer *l, const fmi3String values[], size_t nValues) {
+    for (size_t i = 0; i < nValues; i++)
+        if (!values[i]) return refuse(l, "fmi3SetString", "values[%zu] is NULL; a string must be given", i);
+    return fmi3OK;
+}
+
+/* Getters and setters: forwarded in their states, with the arrays and value references checked
+   (pythonfmu3 reads nValues entries of a list of nValueReferences, and a wrong value reference or
+   type is a Python exception, which would end the instance). Nothing to get or set: fmi3OK. */
+#define ACCESS(name, mask, valueType, type, extra)                                                         \
+    fmi3Status fmi3##name(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
+                          size_t nValueReferences, valueType values[], size_t nValues) {                   \
+        BEGIN(name, mask, ANY)                                                                             \
+        fmi3Status checked = checkAccess(l, "fmi3" #name, type, valueReferences, nValueReferences,          \
+                                         values != NULL, nValues);                                         \
+        if (checked == fmi3OK) checked = (extra);                                                          \
+        if (checked != fmi3OK || nValueReferences == 0) return checked;                                    \
+        return settle(l, "fmi3" #name, api.name(l->inner, valueReferences, nValueReferences, values, nValues)); \
+    }
+
+ACCESS(GetFloat64, GETTABLE, fmi3Float64, T_FLOAT64, fmi3OK)
+ACCESS(GetInt32, GETTABLE, fmi3Int32, T_INT32, fmi3OK)
+ACCESS(GetInt64, GETTABLE, fmi3Int64, T_INT64, fmi3OK)
+ACCESS(GetUInt64, GETTABLE, fmi3UInt64, T_UINT64, fmi3OK)
+ACCESS(GetBoolean, GETTABLE, fmi3Boolean, T_BOOLEAN, fmi3OK)
+ACCESS(GetString, GETTABLE, fmi3String, T_STRING, fmi3OK)
+ACCESS(SetFloat64, SETTABLE_FLOAT64, const fmi3Float64, T_FLOAT64, fmi3OK)
+ACCESS(SetInt32, SETTABLE, const fmi3Int32, T_INT32, fmi3OK)
+ACCESS(SetInt64, SETTABLE, const fmi3Int64, T_INT64, fmi3OK)
+ACCESS(SetUInt64, SETTABLE, const fmi3UInt64, T_UINT64, fmi3OK)
+ACCESS(SetBoolean, SETTABLE, const fmi3Boolean, T_BOOLEAN, fmi3OK)
+ACCESS(SetString, SETTABLE, const fmi3String, T_STRING, checkStrings(l, values, nValues))
+
+/* --- co-simulation --- */
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
+                      fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+    BEGIN(DoStep, STEP_MODE, CS)
+    if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
+        return refuse(l, "fmi3DoStep", "%s is NULL; all four output arguments must point to variables",
+                      !eventHandlingNeeded ? "eventHandlingNeeded" : !terminateSimulation ? "terminateSimulation"
+                      : !earlyReturn ? "earlyReturn" : "lastSuccessfulTime");
+    if (!(isfinite(communicationStepSize) && communicationStepSize > 0.0))
+        return refuse(l, "fmi3DoStep", "the communication step size is %g s; it must be a finite number > 0 s",
+                      communicationStepSize);
+    /* a step starts where the last one ended; the importer's own sum of the two may differ by rounding */
+    double tolerance = 1e-6 * communicationStepSize + 1e-12 * fabs(l->time);
+    if (!(fabs(currentCommunicationPoint - l->time) <= tolerance))
+        return refuse(l, "fmi3DoStep", "the step starts at t = %.16g s, but the instance is at t = %.16g s "
+                      "(the start time, or the end of the last step): a step must start where the last one ended",
+                      currentCommunicationPoint, l->time);
+    if (l->stopTimeDefined && currentCommunicationPoint + communicationStepSize > l->stopTime + tolerance)
+        return refuse(l, "fmi3DoStep", "the step ends at t = %.16g s, after the stop time %.16g s given to "
+                      "fmi3EnterInitializationMode", currentCommunicationPoint + communicationStepSize, l->stopTime);
+    /* pythonfmu3 writes only terminateSimulation (if the model's result has it) and lastSuccessfulTime */
+    fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
+    fmi3Float64 reached = currentCommunicationPoint;
+    fmi3Status status = settle(l, "fmi3DoStep", api.DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
+                                                          noSetFMUStatePriorToCurrentPoint, &event, &terminate,
+                                                          &early, &reached));
+    if (status <= fmi3Warning) {
+        l->time = currentCommunicationPoint + communicationStepSize;
+        l->discarded = 0;
+    } else if (status == fmi3Discard) {
+        /* FMI 3.0 (2.2.4, fmi3Discard): the FMU is in the same state as before the call; it stays in
+           step mode, where it may be terminated, reset, freed, or step again from the same point */
+        l->discarded = 1;
+    }
+    *eventHandlingNeeded = fmi3False; /* no event mode */
+    *earlyReturn = fmi3False;         /* never returns early */
+    *terminateSimulation = terminate ? fmi3True : fmi3False;
+    *lastSuccessfulTime = l->time;
+    return status;
+}
+
+/* --- model exchange --- */
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    BEGIN(EnterEventMode, CONTINUOUS_TIME, ME)
+    fmi3Status status = move(l, "fmi3EnterEventMode", api.EnterEventMode(l->inner), EVENT_MODE);
+    if (l->state == EVENT_MODE) l->earliest = l->time; /* no going back over an event */
+    return status;
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    BEGIN(EnterContinuousTimeMode, EVENT_MODE, ME)
+    return move(l, "fmi3EnterContinuousTimeMode", api.EnterContinuousTimeMode(l->inner), CONTINUOUS_TIME);
+}
+
+/* pythonfmu3 reads the model's result under other names than its own Fmi3UpdateDiscreteStatesResult
+   uses for discreteStatesNeedUpdate and nominalsOfContinuousStatesChanged, and leaves those
+   unwritten: every flag starts false here. */
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    BEGIN(UpdateDiscreteStates, EVENT_MODE, ME)
+    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
+        !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime)
+        return refuse(l, "fmi3UpdateDiscreteStates", "%s is NULL; all six output arguments must point to variables",
+                      !discreteStatesNeedUpdate ? "discreteStatesNeedUpdate"
+                      : !terminateSimulation ? "terminateSimulation"
+                      : !nominalsOfContinuousStatesChanged ? "nominalsOfContinuousStatesChanged"
+                      : !valuesOfContinuousStatesChanged ? "valuesOfContinuousStatesChanged"
+                      : !nextEventTimeDefined ? "nextEventTimeDefined" : "nextEventTime");
+    fmi3Boolean update = fmi3False, terminate = fmi3False, nominals = fmi3False, values = fmi3False;
+    fmi3Boolean defined = fmi3False;
+    fmi3Float64 next = 0.0;
+    fmi3Status status = settle(l, "fmi3UpdateDiscreteStates",
+                               api.UpdateDiscreteStates(l->inner, &update, &terminate, &nominals, &values, &defined,
+                                                        &next));
+    *discreteStatesNeedUpdate = update ? fmi3True : fmi3False;
+    *terminateSimulation = terminate ? fmi3True : fmi3False;
+    *nominalsOfContinuousStatesChanged = nominals ? fmi3True : fmi3False;
+    *valuesOfContinuousStatesChanged = values ? fmi3True : fmi3False;
+    *nextEventTimeDefined = defined && isfinite(next) ? fmi3True : fmi3False;
+    *nextEventTime = *nextEventTimeDefined ? next : 0.0;
+    return status;
+}
+
+/* pythonfmu3 answers it without the model (and writes through the pointers unchecked): the
+   answer is the same here. needsCompletedIntegratorStep="false": importers may not call it. */
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
+    BEGIN(CompletedIntegratorStep, CONTINUOUS_TIME, ME)
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!enterEventMode || !terminateSimulation)
+        return refuse(l, "fmi3CompletedIntegratorStep", "%s is NULL",
+                      !enterEventMode ? "enterEventMode" : "terminateSimulation");
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    BEGIN(SetTime, CONTINUOUS_TIME, ME)
+    if (!isfinite(time)) return refuse(l, "fmi3SetTime", "time = %g s; it must be a finite number", time);
+    if (time < l->earliest - 1e-12 * fmax(1.0, fabs(l->earliest)))
+        return refuse(l, "fmi3SetTime", "time = %.16g s is before %.16g s, the start time or the time of the last "
+                      "fmi3EnterEventMode: time cannot go back over an event", time, l->earliest);
+    fmi3Status status = settle(l, "fmi3SetTime", api.SetTime(l->inner, time));
+    if (status <= fmi3Warning) l->time = time;
+    return status;
+}
+
+/* fmi3OK if an array of ``n`` values fits the inner's ``expected`` ones (pythonfmu3 reads or
+   writes n entries of the model's list, whatever its length). */
+static fmi3Status checkLength(Layer *l, const char *function, const char *array, const void *values,
+                              const char *count, size_t n, size_t expected, const char *what) {
+    if (n != expected)
+        return refuse(l, function, "%s = %zu, but this FMU has %zu %s", count, n, expected, what);
+    if (n > 0 && !values) return refuse(l, function, "%s is NULL with %s = %zu", array, count, n);
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates) {
+    BEGIN(SetContinuousStates, CONTINUOUS_TIME, ME)
+    if (checkLength(l, "fmi3SetContinuousStates", "continuousStates", continuousStates, "nContinuousStates",
+                    nContinuousStates, l->nx, "continuous states") != fmi3OK)
+        return fmi3Error;
+    for (size_t i = 0; i < nContinuousStates; i++)
+        if (!isfinite(continuousStates[i]))
+            return refuse(l, "fmi3SetContinuousStates", "continuousStates[%zu] = %g; a state must be a finite number",
+                          i, continuousStates[i]);
+    if (nContinuousStates == 0) return fmi3OK;
+    return settle(l, "fmi3SetContinuousStates", api.SetContinuousStates(l->inner, continuousStates, nContinuousStates));
+}
+
+/* The model's arrays: forwarded in their states, with the length checked. */
+#define ARRAY(name, array, count, expected, what)                                                          \
+    fmi3Status fmi3##name(fmi3Instance instance, fmi3Float64 array[], size_t count) {                     \
+        BEGIN(name, EVALUATED, ME)                                                                         \
+        if (checkLength(l, "fmi3" #name, #array, array, #count, count, expected, what) != fmi3OK)          \
+            return fmi3Error;                                                                              \
+        if (count == 0) return fmi3OK;                                                                     \
+        return settle(l, "fmi3" #name, api.name(l->inner, array, count));                                  \
+    }
+
+ARRAY(GetContinuousStateDerivatives, derivatives, nContinuousStates, l->nx, "continuous states")
+ARRAY(GetContinuousStates, continuousStates, nContinuousStates, l->nx, "continuous states")
+ARRAY(GetNominalsOfContinuousStates, nominals, nContinuousStates, l->nx, "continuous states")
+ARRAY(GetEventIndicators, eventIndicators, nEventIndicators, l->nz, "event indicators")
+
+/* The numbers: constant here (no structural parameters), asked in any state as the Reference FMUs allow. */
+#define NUMBER(name, argument)                                                                             \
+    fmi3Status fmi3##name(fmi3Instance instance, size_t *argument) {                                       \
+        BEGIN(name, LIVE, ME)                                                                              \
+        if (!argument) return refuse(l, "fmi3" #name, #argument " is NULL");                               \
+        return settle(l, "fmi3" #name, api.name(l->inner, argument));                                      \
+    }
+
+NUMBER(GetNumberOfContinuousStates, nContinuousStates)
+NUMBER(GetNumberOfEventIndicators, nEventIndicators)
+
+/* --- what this FMU lacks --- */
+
+/* What the modelDescription declares absent: refused, never forwarded (pythonfmu3 would abort the
+   host for most of them, and misbehave for the FMU state). */
+#define ABSENT(name, params, reason)                                      \
+    fmi3Status fmi3##name params {                                        \
+        BEGIN(name, LIVE, ANY)                                            \
+        return refuse(l, "fmi3" #name, "not supported: %s", reason);      \
+    }
+
+/* the parameter lists of a getter and a setter of scalars of type T */
+#define GETTER(T) (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, \
+                   T values[], size_t nValues)
+#define SETTER(T) (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, \
+                   const T values[], size_t nValues)
+
+/* their arguments are not read */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+ABSENT(GetFloat32, GETTER(fmi3Float32), "this FMU has no variables of type Float32")
+ABSENT(SetFloat32, SETTER(fmi3Float32), "this FMU has no variables of type Float32")
+ABSENT(GetInt8, GETTER(fmi3Int8), "this FMU has no variables of type Int8")
+ABSENT(SetInt8, SETTER(fmi3Int8), "this FMU has no variables of type Int8")
+ABSENT(GetUInt8, GETTER(fmi3UInt8), "this FMU has no variables of type UInt8")
+ABSENT(SetUInt8, SETTER(fmi3UInt8), "this FMU has no variables of type UInt8")
+ABSENT(GetInt16, GETTER(fmi3Int16), "this FMU has no variables of type Int16")
+ABSENT(SetInt16, SETTER(fmi3Int16), "this FMU has no variables of type Int16")
+ABSENT(GetUInt16, GETTER(fmi3UInt16), "this FMU has no variables of type UInt16")
+ABSENT(SetUInt16, SETTER(fmi3UInt16), "this FMU has no variables of type UInt16")
+ABSENT(GetUInt32, GETTER(fmi3UInt32), "this FMU has no variables of type UInt32")
+ABSENT(SetUInt32, SETTER(fmi3UInt32), "this FMU has no variables of type UInt32")
+ABSENT(GetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                   size_t valueSizes[], fmi3Binary values[], size_t nValues),
+       "this FMU has no variables of type Binary")
+ABSENT(SetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                   const size_t valueSizes[], const fmi3Binary values[], size_t nValues),
+       "this FMU has no variables of type Binary")
+#define NO_CLOCKS "this FMU has no clocks"
+ABSENT(GetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                  fmi3Clock values[]), NO_CLOCKS)
+ABSENT(SetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                  const fmi3Clock values[]), NO_CLOCKS)
+ABSENT(GetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                            fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]), NO_CLOCKS)
+ABSENT(GetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                             fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]),
+       NO_CLOCKS)
+ABSENT(GetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                         fmi3Float64 shifts[]), NO_CLOCKS)
+ABSENT(GetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                          fmi3UInt64 counters[], fmi3UInt64 resolutions[]), NO_CLOCKS)
+ABSENT(SetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                            const fmi3Float64 intervals[]), NO_CLOCKS)
+ABSENT(SetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                             const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), NO_CLOCKS)
+ABSENT(SetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                         const fmi3Float64 shifts[]), NO_CLOCKS)
+ABSENT(SetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                          const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), NO_CLOCKS)
+ABSENT(EvaluateDiscreteStates, (fmi3Instance instance), "this FMU has no clocks and declares "
+       "providesEvaluateDiscreteStates=\"false\"")
+ABSENT(ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime),
+       "this FMU has no Scheduled Execution")
+#define NO_STATE "this FMU declares canGetAndSetFMUState=\"false\""
+ABSENT(GetFMUState, (fmi3Instance instance, fmi3FMUState *FMUState), NO_STATE)
+ABSENT(SetFMUState, (fmi3Instance instance, fmi3FMUState FMUState), NO_STATE)
+ABSENT(FreeFMUState, (fmi3Instance instance, fmi3FMUState *FMUState), NO_STATE)
+#define NO_SERIALIZING "this FMU declares canSerializeFMUState=\"false\""
+ABSENT(SerializedFMUStateSize, (fmi3Instance instance, fmi3FMUState FMUState, size_t *size), NO_SERIALIZING)
+ABSENT(SerializeFMUState, (fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size),
+       NO_SERIALIZING)
+ABSENT(DeserializeFMUState, (fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
+                             fmi3FMUState *FMUState), NO_SERIALIZING)
+ABSENT(GetDirectionalDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                  const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
+                                  size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity),
+       "this FMU declares providesDirectionalDerivatives=\"false\"")
+ABSENT(GetAdjointDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
+                              const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
+                              size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity),
+       "this FMU declares providesAdjointDerivatives=\"false\"")
+ABSENT(GetOutputDerivatives, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                              size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues),
+       "this FMU declares maxOutputDerivativeOrder=\"0\"")
+#define NO_CONFIGURATION "this FMU has no structural parameters, hence no configuration mode"
+ABSENT(EnterConfigurationMode, (fmi3Instance instance), NO_CONFIGURATION)
+ABSENT(ExitConfigurationMode, (fmi3Instance instance), NO_CONFIGURATION)
+ABSENT(EnterStepMode, (fmi3Instance instance), "this FMU's Co-Simulation has no event mode (hasEventMode=\"false\"), "
+       "so an instance enters step mode by fmi3ExitInitializationMode and never leaves it")
+#define NO_DEPENDENCIES "the dependencies are those of the modelDescription.xml (<ModelStructure>); this FMU does " \
+                        "not report them at run time"
+ABSENT(GetNumberOfVariableDependencies, (fmi3Instance instance, fmi3ValueReference valueReference,
+                                         size_t *nDependencies), NO_DEPENDENCIES)
+ABSENT(GetVariableDependencies, (fmi3Instance instance, fmi3ValueReference dependent,
+                                 size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
+                                 size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[],
+                                 size_t nDependencies), NO_DEPENDENCIES)
+#pragma GCC diagnostic pop
