@@ -13,12 +13,16 @@ RESULTS = Path.cwd() / "results"
 
 
 def _load_system(args):
+    fmi = getattr(args, "fmi", None)
     if args.system:
+        if fmi is not None:
+            raise ConfigurationError([f"--fmi {fmi} chooses the version of the project's FMUs a scenario names; "
+                                      f"the SSP system {args.system} brings its own FMUs"])
         from . import ssp
         return ssp.read(args.system), Path(args.system).parent
     if not args.scenario:
         raise ConfigurationError(["name a SCENARIO (crane-cosim list) or --system FILE.ssp"])
-    return scenario.load(args.scenario, project_fmus.resolve), scenario.file(args.scenario).parent
+    return scenario.load(args.scenario, project_fmus.resolver(fmi or "2")), scenario.file(args.scenario).parent
 
 
 def _pairs(option, values):
@@ -145,7 +149,7 @@ def command_export_fmu(args):
     system, base_dir = _load_system(args)
     _apply_overrides(system, args, base_dir)
     master = _checked(Master(system, args.algorithm, base_dir, lenient=args.lenient))
-    path = container.export(master, args.output, args.algorithm, args.force)
+    path = container.export(master, args.output, args.algorithm, args.force, fmi=args.fmi or "2")
     print(f"{system.name}: wrote {path} ({args.algorithm}, step {system.step:g} s, stop time {system.stop_time:g} s)")
     return 0
 
@@ -282,6 +286,9 @@ def _override_options(parser):
     parser.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
     parser.add_argument("--lenient", action="store_true",
                         help="load FMUs whose model description fmpy's validation rejects, with a warning")
+    parser.add_argument("--fmi", choices=("2", "3"),
+                        help="the FMI version of the project's FMUs a scenario names (default 2; export-fmu: "
+                             "also the container's)")
 
 
 def main(argv=None):

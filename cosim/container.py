@@ -1,4 +1,4 @@
-"""A system packed as one FMI 2.0 co-simulation FMU: ``crane-cosim export-fmu``.
+"""A system packed as one FMI 2.0 (or, ``--fmi 3``, FMI 3.0) co-simulation FMU: ``crane-cosim export-fmu``.
 
 The FMU is a container made by fmu-manipulation-toolbox (``fmucontainer``): its runtime, a
 small C library, loads the embedded FMUs from its resources and steps them at the system's
@@ -83,7 +83,8 @@ def _text(variable, value):
 class _Plan:
     """The embedded FMUs, the rules between them and the container's interface, in our terms."""
 
-    def __init__(self):
+    def __init__(self, fmi="2"):
+        self.fmi = fmi         # the FMI version of the container and of the blocks it embeds
         self.files = {}        # embedded name -> source FMU file
         self.kinds = {}        # embedded name -> "component", "signal" or "transformation"
         self.feedthrough = {}  # embedded name -> its outputs depend directly on its inputs
@@ -119,8 +120,7 @@ class _Plan:
     def transformation(self, factor, offset):
         """An embedded LinearTransformation; returns its name."""
         self._transformations += 1
-        name = self.embed("transformation", f"conversion{self._transformations}", project_fmus.resolve(TRANSFORMATION),
-                          True)
+        name = self.embed("transformation", f"conversion{self._transformations}", project_fmus.resolve(TRANSFORMATION, fmi=self.fmi), True)
         self.starts += [(name, "factor", repr(factor)), (name, "offset", repr(offset))]
         return name
 
@@ -163,8 +163,9 @@ class _Plan:
         return ordered
 
 
-def plan(master):
-    """What the container holds for the system of ``master`` (a checked ``cosim.master.Master``).
+def plan(master, fmi="2"):
+    """What the container holds for the system of ``master`` (a checked ``cosim.master.Master``),
+    with the blocks of fmu_blocks/ as FMUs of FMI version ``fmi``.
 
     Values travel between the FMUs in our SI terms: an output whose FMU speaks other units is
     converted once to SI, an input once from SI, so that the container's ports are the
@@ -172,7 +173,7 @@ def plan(master):
     set on the container goes to the FMU's parameter as it is, with no conversion between).
     """
     system, units = master.system, master.units
-    out = _Plan()
+    out = _Plan(fmi)
     embedded = {name: out.embed("component", name, unit.path, unit.feedthrough) for name, unit in units.items()}
     fed_in_si = {}
 
@@ -259,7 +260,7 @@ def _signal_block(out, signal):
     the container named ``signal.argument``; returns its embedded name, its output and where the
     output's unit comes from."""
     model, output = SIGNAL_BLOCKS[signal.spec["function"]]
-    block = out.embed("signal", signal.name, project_fmus.resolve(model), False)
+    block = out.embed("signal", signal.name, project_fmus.resolve(model, fmi=out.fmi), False)
     description = read_model_description(out.files[block])
     declared = {v.name: v for v in description.modelVariables}
     for argument, value in signal.spec.get("arguments", {}).items():
@@ -275,7 +276,7 @@ def _signal_block(out, signal):
     return block, output, (description, declared[output], None)
 
 
-def export(master, path, algorithm="gauss-seidel", force=False, log=print):
+def export(master, path, algorithm="gauss-seidel", force=False, log=print, fmi="2"):
     """Write the system of ``master`` as one FMU at ``path``; returns the path.
 
     Parameters
@@ -289,18 +290,20 @@ def export(master, path, algorithm="gauss-seidel", force=False, log=print):
         Gauss-Seidel) or "jacobi" (its parallel mode).
     log : callable
         Receives the container builder's warnings, one line each.
+    fmi : str
+        The container's FMI version, "2" or "3"; every component must be an FMU of it.
     """
     from fmu_manipulation_toolbox.container import FMUContainer
     from fmu_manipulation_toolbox.container.errors import FMUContainerError
 
     path = Path(path)
     check_output(path, force)
-    newer = [name for name, unit in master.units.items() if unit.description.fmiVersion != "2.0"]
-    if newer:
-        raise ConfigurationError([f"export-fmu: {name} is an FMI {master.units[name].description.fmiVersion} FMU; the "
-                                  "container this command writes embeds FMI 2.0 FMUs only (run the system with "
-                                  "crane-cosim run instead)" for name in newer])
-    laid_out = plan(master)
+    other = [name for name, unit in master.units.items() if unit.description.fmiVersion != f"{fmi}.0"]
+    if other:
+        raise ConfigurationError([f"export-fmu: {name} is an FMI {master.units[name].description.fmiVersion} FMU; an "
+                                  f"FMI {fmi}.0 container embeds FMI {fmi}.0 FMUs only (export-fmu --fmi "
+                                  f"{master.units[name].description.fmiVersion[0]} writes the other)" for name in other])
+    laid_out = plan(master, fmi)
     order = laid_out.order() if algorithm == "gauss-seidel" else list(laid_out.files)
     system = master.system
     messages = []
@@ -318,7 +321,7 @@ def export(master, path, algorithm="gauss-seidel", force=False, log=print):
                 sources.setdefault(source, f"{len(sources)}-{source.name}")
                 if not (folder / sources[source]).exists():
                     shutil.copyfile(source, folder / sources[source])
-            container = FMUContainer(path.stem, folder, fmi_version=2)
+            container = FMUContainer(path.stem, folder, fmi_version=int(fmi))
             container.start_time, container.stop_time = 0.0, float(system.stop_time)
             try:
                 for name in order:

@@ -12,7 +12,7 @@ from fmu_framework.units import UNITS
 
 #: the order of the SI base units in a BaseUnit element and in cosim.loading.Port.dimension
 BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-_FORMER_SIBLINGS = ("ModelExchange", "CoSimulation")  # what precedes UnitDefinitions in FMI 2.0
+_FORMER_SIBLINGS = ("ModelExchange", "CoSimulation", "ScheduledExecution")  # what precedes UnitDefinitions
 
 
 def si_name(dimension):
@@ -60,7 +60,7 @@ def complete(path, declared):
     root = ET.fromstring(members[index][1])
     definitions = {}
     for scalar in root.find("ModelVariables"):
-        real = scalar.find("Real")
+        real = scalar if scalar.tag == "Float64" else scalar.find("Real")  # FMI 3.0, FMI 2.0
         source = declared.get(scalar.get("name"))
         if real is None or source is None:
             continue

@@ -84,5 +84,5 @@ def test_export_fmu_of_a_system_with_an_fmi3_fmu_is_refused(vendor3_fmu, tmp_pat
     done = cosim("export-fmu", "e1-proposed", tmp_path / "loop.fmu", "--swap", f"plant={vendor3_fmu}", "--map",
                  VENDOR / "map.json")
     assert done.returncode == 2
-    assert "plant is an FMI 3.0 FMU; the container this command writes embeds FMI 2.0 FMUs only" in done.stderr
+    assert "plant is an FMI 3.0 FMU; an FMI 2.0 container embeds FMI 2.0 FMUs only (export-fmu --fmi 3" in done.stderr
     assert not (tmp_path / "loop.fmu").exists()
