@@ -97,6 +97,12 @@ def fmus(tmp_path_factory):
     return build_fmus.build_all(tmp_path_factory.mktemp("fmus"), log=lambda line: None)
 
 
+@pytest.fixture(scope="session")
+def fmus3(tmp_path_factory):
+    """{model identifier: path} of freshly built FMI 3.0 FMUs (build_fmus.py --fmi 3)."""
+    return build_fmus.build_all(tmp_path_factory.mktemp("fmus3"), log=lambda line: None, fmi="3")
+
+
 _exit_status = [0]
 
 
