@@ -25,41 +25,20 @@
  *
  * The inner library is binaries/<platform>/pythonfmu-export.<ext> beside this one. Before it is
  * loaded, python_runtime.c makes sure a Python is in the process (a host that is not Python has
- * none); both stay loaded for the life of the process.
+ * none); both stay loaded for the life of the process. What does not depend on the FMI version
+ * is layer_common.c's, shared with the FMI 3.0 layer (status_layer3.c): finding this library,
+ * its GUID and the inner library, the checks of the experiment's times and of a step's start,
+ * and the words of a state mask.
  */
-#ifndef _WIN32
-#define _GNU_SOURCE /* dladdr */
-#endif
-#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "python_runtime.h"
-
-#ifdef _WIN32
-#include <windows.h>
-#define INNER_NAME L"pythonfmu-export.dll"
-typedef HMODULE LibHandle;
-/* loading is serialized: hosts may instantiate from several threads at once */
-static SRWLOCK loading = SRWLOCK_INIT;
-#define LOCK() AcquireSRWLockExclusive(&loading)
-#define UNLOCK() ReleaseSRWLockExclusive(&loading)
-#else
-#include <dlfcn.h>
-#include <pthread.h>
-#define INNER_NAME "pythonfmu-export.so"
-typedef void *LibHandle;
-static pthread_mutex_t loading = PTHREAD_MUTEX_INITIALIZER;
-#define LOCK() pthread_mutex_lock(&loading)
-#define UNLOCK() pthread_mutex_unlock(&loading)
-#endif
+#include "layer_common.h"
 
 #define MAX_CATEGORIES 16
-#define MAX_MESSAGE 4096
-#define MAX_PATH_BYTES 4096
 
 /* The functions of pythonfmu's library that are forwarded to. */
 typedef struct {
@@ -91,9 +70,10 @@ enum {
     TERMINATED = 1 << 4,
     FATAL = 1 << 5,         /* pythonfmu released the Python instance: only fmi2FreeInstance is safe */
 };
+#define N_STATES 6
 /* their names in the standard's state machine */
-static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", "stepComplete", "stepFailed",
-                                          "terminated", "fatal"};
+static const char *const STATE_NAMES[N_STATES] = {"instantiated", "initializationMode", "stepComplete",
+                                                  "stepFailed", "terminated", "fatal"};
 #define LIVE (INSTANTIATED | INITIALIZATION | STEP_COMPLETE | STEP_FAILED | TERMINATED)
 #define GETTABLE (INITIALIZATION | STEP_COMPLETE | STEP_FAILED | TERMINATED)
 #define SETTABLE (INSTANTIATED | INITIALIZATION | STEP_COMPLETE)
@@ -112,123 +92,20 @@ typedef struct {
     fmi2Real time;                   /* [s] where the next step must start: the end of the last one */
 } Layer;
 
-static LibHandle innerLib = NULL;
+static int ready = 0;                       /* the inner library is loaded and api complete */
 static InnerApi api;
-static char modelIdentifier[256] = "FMU";  /* this library's file name without its extension */
 static char guid[128] = "";                 /* from the modelDescription.xml two folders up; "" if unread */
-static char python[MAX_PATH_BYTES + 256] = ""; /* which Python the FMU runs in, and how it was found */
 
-static void *lookup(const char *name) {
-#ifdef _WIN32
-    return (void *)GetProcAddress(innerLib, name);
-#else
-    return dlsym(innerLib, name);
-#endif
-}
-
-/* Reads this FMU's GUID from the modelDescription.xml of the extracted FMU (two folders above
-   the binary). An importer that did not extract it there gets no GUID check. */
-static void readGuid(FILE *file) {
-    static char head[8192];
-    if (!file) return;
-    size_t n = fread(head, 1, sizeof(head) - 1, file);
-    fclose(file);
-    head[n] = '\0';
-    const char *root = strstr(head, "<fmiModelDescription");
-    const char *at = root ? strstr(root, " guid=\"") : NULL;
-    if (!at) return;
-    at += strlen(" guid=\"");
-    const char *end = strchr(at, '"');
-    if (end && (size_t)(end - at) < sizeof(guid)) {
-        memcpy(guid, at, (size_t)(end - at));
-        guid[end - at] = '\0';
-    }
-}
-
-#ifndef _WIN32
-/* One copy of pythonfmu's library per process. An importer that extracts the FMU afresh for
-   every run (fmpy's simulate_fmu does) loads a new copy of it each time from another folder;
-   hundreds of copies in one process ended, now and then, in a heap corruption at exit. The
-   first copy's path is kept in an environment variable named by a hash of the library's bytes
-   (so only an identical library is shared), and later loads take that copy if this process
-   has it loaded (RTLD_NOLOAD: the file itself may be gone). */
-static void *loadShared(const char *path) {
-    FILE *file = fopen(path, "rb");
-    if (!file) return dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);  /* dlerror() then says why */
-    unsigned long long hash = 14695981039346656037ULL;  /* FNV-1a, 64 bits */
-    unsigned char block[65536];
-    size_t n;
-    while ((n = fread(block, 1, sizeof(block), file)) > 0)
-        for (size_t i = 0; i < n; i++) hash = (hash ^ block[i]) * 1099511628211ULL;
-    fclose(file);
-    char name[64];
-    snprintf(name, sizeof(name), "GANTRY_CRANE_FMUS_PYTHONFMU_%016llx", hash);
-    const char *first = getenv(name);
-    void *library = first ? dlopen(first, RTLD_NOW | RTLD_LOCAL | RTLD_NOLOAD) : NULL;
-    if (library) return library;
-    /* never unloaded: its interpreter state outlives this layer, which a host may unload */
-    library = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
-    if (library) setenv(name, path, 1);
-    return library;
-}
-#endif
-
-/* Loads a Python and the inner library from the folder of this one; returns an error text or
-   NULL. The caller holds the loading lock. */
+/* Loads a Python and the inner library from the folder of this one, reading this FMU's GUID on
+   the way (no GUID, no check); returns an error text or NULL. The caller holds the loading lock. */
 static const char *loadInner(void) {
-    if (innerLib) return NULL;
-    const char *problem;
-#ifdef _WIN32
-    static wchar_t path[MAX_PATH];
-    HMODULE self = NULL;
-    if (!GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
-                            (LPCWSTR)(void *)&loadInner, &self))
-        return "cannot find the folder of the FMU's binary";
-    DWORD n = GetModuleFileNameW(self, path, MAX_PATH);
-    if (n == 0 || n >= MAX_PATH) return "the path of the FMU's binary is too long";
-    wchar_t *slash = wcsrchr(path, L'\\');
-    if (!slash || (size_t)(slash - path) + 1 + wcslen(L"..\\..\\modelDescription.xml") >= MAX_PATH)
-        return "the path of the FMU's binary is too long";
-    wchar_t *dot = wcsrchr(slash, L'.');
-    if (dot) *dot = L'\0';
-    WideCharToMultiByte(CP_UTF8, 0, slash + 1, -1, modelIdentifier, sizeof(modelIdentifier), NULL, NULL);
-    wcscpy(slash + 1, L"..\\..\\modelDescription.xml");
-    readGuid(_wfopen(path, L"rb"));
-    char folder[MAX_PATH_BYTES];
-    slash[1] = L'\0';
-    WideCharToMultiByte(CP_UTF8, 0, path, -1, folder, sizeof(folder), NULL, NULL);
-    if ((problem = pythonEnsure(folder, python, sizeof(python)))) return problem;
-    wcscpy(slash + 1, INNER_NAME);
-    innerLib = LoadLibraryExW(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
-    if (!innerLib) return "cannot load binaries/win64/pythonfmu-export.dll beside this one";
-    HMODULE pinned; /* never unloaded: its interpreter state outlives this layer, which a host may unload */
-    GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_PIN, path, &pinned);
-#else
-    static char path[MAX_PATH_BYTES];
-    Dl_info info;
-    if (!dladdr((void *)&loadInner, &info) || !info.dli_fname) return "cannot find the folder of the FMU's binary";
-    const char *slash = strrchr(info.dli_fname, '/');
-    size_t dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
-    if (dir + strlen("../../modelDescription.xml") + 1 > sizeof(path)) return "the path of the FMU's binary is too long";
-    snprintf(modelIdentifier, sizeof(modelIdentifier), "%s", info.dli_fname + dir);
-    char *dot = strrchr(modelIdentifier, '.');
-    if (dot) *dot = '\0';
-    memcpy(path, info.dli_fname, dir);
-    strcpy(path + dir, "../../modelDescription.xml");
-    readGuid(fopen(path, "rb"));
-    path[dir] = '\0';
-    if ((problem = pythonEnsure(path, python, sizeof(python)))) return problem;
-    strcpy(path + dir, INNER_NAME);
-    /* RTLD_LOCAL keeps the inner library's fmi2 names out of the global scope. (RTLD_DEEPBIND
-       would also bind its own calls to itself, but it gives it a lookup order of its own for
-       libstdc++ and malloc, a known source of heap corruption.) */
-    innerLib = loadShared(path);
-    if (!innerLib) {
-        static char reason[MAX_PATH_BYTES + 256];
-        snprintf(reason, sizeof(reason), "%s", dlerror());
-        return reason;
-    }
-#endif
+    if (ready) return NULL;
+    char *description;
+    const char *problem = identify(&description);
+    if (description) rootAttribute(description, "guid", guid, sizeof(guid));
+    free(description);
+    if (problem || (problem = loadInnerLibrary("cannot load binaries/win64/pythonfmu-export.dll beside this one")))
+        return problem;
 #define LOOKUP(name) if (!(api.name = (fmi2##name##TYPE *)lookup("fmi2" #name))) return "pythonfmu-export lacks fmi2" #name;
     LOOKUP(SetDebugLogging) LOOKUP(Instantiate)
     LOOKUP(FreeInstance) LOOKUP(SetupExperiment) LOOKUP(EnterInitializationMode)
@@ -236,6 +113,7 @@ static const char *loadInner(void) {
     LOOKUP(GetInteger) LOOKUP(GetBoolean) LOOKUP(GetString) LOOKUP(SetReal) LOOKUP(SetInteger)
     LOOKUP(SetBoolean) LOOKUP(SetString) LOOKUP(DoStep)
 #undef LOOKUP
+    ready = 1;
     return NULL;
 }
 
@@ -290,19 +168,6 @@ static void innerLogger(fmi2ComponentEnvironment env, fmi2String instanceName, f
     if (status >= fmi2Warning || categoryEnabled(l, category)) forward(l, status, category, text);
 }
 
-/* The states of a mask in words: "state a", "states a, b or c". */
-static void describe(int mask, char *out, size_t size) {
-    size_t count = 0, total = 0, used;
-    for (int bit = 0; bit < 6; bit++) total += (mask >> bit) & 1;
-    used = (size_t)snprintf(out, size, total == 1 ? "state " : "states ");
-    for (int bit = 0; bit < 6 && used < size; bit++) {
-        if (!((mask >> bit) & 1)) continue;
-        const char *joint = count == 0 ? "" : (count + 1 == total ? " or " : ", ");
-        used += (size_t)snprintf(out + used, size - used, "%s%s", joint, STATE_NAMES[bit]);
-        count++;
-    }
-}
-
 /* fmi2OK if the instance may take ``function`` in its state, else the refusal (fmi2Error). */
 static fmi2Status allowed(Layer *l, const char *function, int mask) {
     l->errorLogged = 0;
@@ -311,13 +176,10 @@ static fmi2Status allowed(Layer *l, const char *function, int mask) {
         return refuse(l, function, "refused: an earlier call ended with fmi2Fatal (see the log); only "
                       "fmi2FreeInstance can be called now, then instantiate the FMU anew");
     char states[512];
-    describe(mask, states, sizeof(states));
-    const char *current = STATE_NAMES[0];
-    for (int bit = 0; bit < 6; bit++)
-        if (l->state == 1 << bit) current = STATE_NAMES[bit];
+    describe(mask, STATE_NAMES, N_STATES, states, sizeof(states));
     return refuse(l, function, "illegal call sequence: the instance is in state %s%s; %s is allowed only in %s",
-                  current, l->state == STEP_FAILED ? " (the last fmi2DoStep returned fmi2Discard)" : "", function,
-                  states);
+                  stateName(l->state, STATE_NAMES, N_STATES),
+                  l->state == STEP_FAILED ? " (the last fmi2DoStep returned fmi2Discard)" : "", function, states);
 }
 
 /* The status of a forwarded call: the inner one, fmi2Error if an error was logged meanwhile;
@@ -349,9 +211,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     if (!functions) return NULL;
     const char *name = instanceName ? instanceName : "";
-    LOCK();
+    lockLoading();
     const char *problem = loadInner();
-    UNLOCK();
+    unlockLoading();
     char failure[2 * MAX_MESSAGE];
     if (problem) {
         snprintf(failure, sizeof(failure), "cannot load the Python FMU library: %s", problem);
@@ -381,9 +243,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     l->own = *functions;
     l->own.logger = innerLogger;
     l->own.componentEnvironment = l;
-    l->instanceName = (char *)malloc(strlen(instanceName) + 1);
-    if (!l->instanceName) { free(l); return NULL; }
-    strcpy(l->instanceName, instanceName);
+    if (!(l->instanceName = copyString(instanceName))) { free(l); return NULL; }
     l->loggingOn = loggingOn ? 1 : 0;
     l->inner = api.Instantiate(instanceName, fmuType, fmuGUID, resourceLocation, &l->own, visible, fmi2True);
     if (!l->inner) {
@@ -430,10 +290,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                       nCategories > 0 && !categories ? " as NULL" : "", MAX_CATEGORIES);
     freeCategories(l);
     for (size_t i = 0; i < nCategories; i++) {
-        const char *category = categories[i] ? categories[i] : "";
-        l->categories[i] = (char *)malloc(strlen(category) + 1);
-        if (!l->categories[i]) return fmi2Error;
-        strcpy(l->categories[i], category);
+        if (!(l->categories[i] = copyString(categories[i] ? categories[i] : ""))) return fmi2Error;
         l->nCategories = i + 1;
     }
     l->loggingOn = loggingOn ? 1 : 0;
@@ -449,9 +306,9 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     BEGIN(SetupExperiment, INSTANTIATED)
-    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime)))
-        return refuse(l, "fmi2SetupExperiment", "startTime = %g s, stopTime = %g s: the start must be finite and "
-                      "the stop, if defined, not before it", startTime, stopTime);
+    char reason[MAX_MESSAGE];
+    if (!experimentAllowed(startTime, stopTimeDefined, stopTime, reason, sizeof(reason)))
+        return refuse(l, "fmi2SetupExperiment", "%s", reason);
     fmi2Status status = settle(l, "fmi2SetupExperiment",
                                api.SetupExperiment(l->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
     if (status <= fmi2Warning) l->startTime = startTime;
@@ -514,15 +371,9 @@ ACCESS(SetString, SETTABLE, const fmi2String)
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     BEGIN(DoStep, STEP_COMPLETE)
-    if (!(isfinite(communicationStepSize) && communicationStepSize > 0.0))
-        return refuse(l, "fmi2DoStep", "the communication step size is %g s; it must be a finite number > 0 s",
-                      communicationStepSize);
-    /* a step starts where the last one ended; the importer's own sum of the two may differ by rounding */
-    double tolerance = 1e-6 * communicationStepSize + 1e-12 * fabs(l->time);
-    if (!(fabs(currentCommunicationPoint - l->time) <= tolerance))
-        return refuse(l, "fmi2DoStep", "the step starts at t = %.16g s, but the instance is at t = %.16g s "
-                      "(the start time, or the end of the last step): a step must start where the last one ended",
-                      currentCommunicationPoint, l->time);
+    char reason[MAX_MESSAGE];
+    if (!stepAllowed(l->time, currentCommunicationPoint, communicationStepSize, NULL, reason, sizeof(reason)))
+        return refuse(l, "fmi2DoStep", "%s", reason);
     fmi2Status status = settle(l, "fmi2DoStep", api.DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
                                                           noSetFMUStatePriorToCurrentPoint));
     if (status <= fmi2Warning)

@@ -48,11 +48,11 @@
  *
  * The inner library is binaries/<platform>/pythonfmu-export.<ext> beside this one. Before it is
  * loaded, python_runtime.c makes sure a Python is in the process (a host that is not Python has
- * none); both stay loaded for the life of the process.
+ * none); both stay loaded for the life of the process. What does not depend on the FMI version
+ * is layer_common.c's, shared with the FMI 2.0 layer (status_layer.c): finding this library,
+ * reading its modelDescription.xml and loading the inner library, the checks of the experiment's
+ * times and of a step's start, and the words of a state mask.
  */
-#ifndef _WIN32
-#define _GNU_SOURCE /* dladdr */
-#endif
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -60,34 +60,13 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "python_runtime.h"
-
-#ifdef _WIN32
-#include <windows.h>
-#define INNER_NAME L"pythonfmu-export.dll"
-typedef HMODULE LibHandle;
-/* loading is serialized: hosts may instantiate from several threads at once */
-static SRWLOCK loading = SRWLOCK_INIT;
-#define LOCK() AcquireSRWLockExclusive(&loading)
-#define UNLOCK() ReleaseSRWLockExclusive(&loading)
-#else
-#include <dlfcn.h>
-#include <pthread.h>
-#define INNER_NAME "pythonfmu-export.so"
-typedef void *LibHandle;
-static pthread_mutex_t loading = PTHREAD_MUTEX_INITIALIZER;
-#define LOCK() pthread_mutex_lock(&loading)
-#define UNLOCK() pthread_mutex_unlock(&loading)
-#endif
+#include "layer_common.h"
 
 #define MAX_CATEGORIES 16
 /* the layer's messages to the model; the numbers of fmu_framework/fmi3.py */
 #define START_TIME_REFERENCE 4294967295u
 #define MODE_REFERENCE 4294967294u
 enum { MODEL_EVENT_MODE = 1, MODEL_CONTINUOUS_TIME = 2 };
-#define MAX_MESSAGE 4096
-#define MAX_PATH_BYTES 4096
-#define MAX_DESCRIPTION (64 << 20) /* bytes of modelDescription.xml read at most */
 
 /* The functions of pythonfmu3's library that are forwarded to. */
 typedef struct {
@@ -180,116 +159,28 @@ typedef struct {
     size_t nx, nz;                        /* ME: the inner's numbers of continuous states and event indicators */
 } Layer;
 
-static LibHandle innerLib = NULL;
-static int ready = 0;                        /* innerLib is loaded and api complete */
+static int ready = 0;                        /* the inner library is loaded and api complete */
 static InnerApi api;
-static int identified = 0;                   /* the fields below are read */
-static char modelIdentifier[256] = "FMU";    /* this library's file name without its extension */
-static char folder[MAX_PATH_BYTES] = "";     /* this library's folder, ending in a separator (UTF-8) */
-#ifdef _WIN32
-static wchar_t folderW[MAX_PATH] = L"";
-#endif
 static char token[256] = "";                 /* from the modelDescription.xml two folders up; "" if unread */
 static int declared = ANY;                   /* the interfaces it declares (both if unread) */
 static Variable *variables = NULL;           /* its variables, by value reference; NULL if unread */
 static size_t nVariables = 0;
-static char python[MAX_PATH_BYTES + 256] = ""; /* which Python the FMU runs in, and how it was found */
-
-static void *lookup(const char *name) {
-#ifdef _WIN32
-    return (void *)GetProcAddress(innerLib, name);
-#else
-    return dlsym(innerLib, name);
-#endif
-}
 
 /* --- modelDescription.xml: the instantiation token, the interfaces, the variables' types --- */
-
-/* The end ('>') of the tag that ``p`` is in, skipping quoted attribute values; NULL if none. */
-static const char *tagEnd(const char *p) {
-    char quote = 0;
-    for (; *p; p++) {
-        if (quote) {
-            if (*p == quote) quote = 0;
-        } else if (*p == '"' || *p == '\'') {
-            quote = *p;
-        } else if (*p == '>') {
-            return p;
-        }
-    }
-    return NULL;
-}
-
-static int isNameChar(char c) {
-    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == ':' ||
-           c == '-' || c == '.';
-}
-
-/* Copies the value of attribute ``name`` of the tag [tag, end) into ``out``; 0 if it has none. */
-static int attribute(const char *tag, const char *end, const char *name, char *out, size_t size) {
-    const char *p = tag + 1;
-    while (p < end && isNameChar(*p)) p++; /* the element's name */
-    while (p < end) {
-        while (p < end && !isNameChar(*p)) p++;
-        const char *key = p;
-        while (p < end && isNameChar(*p)) p++;
-        size_t length = (size_t)(p - key);
-        while (p < end && (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n')) p++;
-        if (p >= end || *p != '=') continue;
-        p++;
-        while (p < end && (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n')) p++;
-        if (p >= end || (*p != '"' && *p != '\'')) return 0;
-        char quote = *p++;
-        const char *value = p;
-        while (p < end && *p != quote) p++;
-        if (length == strlen(name) && strncmp(key, name, length) == 0) {
-            size_t n = (size_t)(p - value);
-            if (n >= size) return 0;
-            memcpy(out, value, n);
-            out[n] = '\0';
-            return 1;
-        }
-        p++;
-    }
-    return 0;
-}
-
-/* The start of element ``name`` in [from, to), NULL if there is none. */
-static const char *element(const char *from, const char *to, const char *name) {
-    size_t n = strlen(name);
-    for (const char *p = strchr(from, '<'); p && p < to; p = strchr(p + 1, '<'))
-        if (strncmp(p + 1, name, n) == 0 && !isNameChar(p[1 + n])) return p;
-    return NULL;
-}
 
 static int byValueReference(const void *a, const void *b) {
     fmi3ValueReference x = ((const Variable *)a)->valueReference, y = ((const Variable *)b)->valueReference;
     return x < y ? -1 : x > y;
 }
 
-/* Reads this FMU's instantiation token, interfaces and variables from the modelDescription.xml
-   of the extracted FMU (two folders above the binary). An importer that did not extract it there
-   gets no token, interface or value reference check. */
-static void readModelDescription(FILE *file) {
-    if (!file) return;
-    size_t capacity = 1 << 16, n = 0, got;
-    char *text = (char *)malloc(capacity);
-    while (text && (got = fread(text + n, 1, capacity - 1 - n, file)) > 0) {
-        n += got;
-        if (n + 1 == capacity) {
-            char *larger = capacity < MAX_DESCRIPTION ? (char *)realloc(text, 2 * capacity) : NULL;
-            if (!larger) { free(text); text = NULL; break; }
-            text = larger;
-            capacity *= 2;
-        }
-    }
-    fclose(file);
+/* Reads this FMU's instantiation token, interfaces and variables from the text of its
+   modelDescription.xml (identify's), and frees the text. Without a text, or without a token in
+   it, there is no token, interface or value reference check. */
+static void readModelDescription(char *text) {
     if (!text) return;
-    text[n] = '\0';
-    const char *end = text + n;
-    const char *root = element(text, end, "fmiModelDescription");
-    const char *rootEnd = root ? tagEnd(root) : NULL;
-    if (!rootEnd || !attribute(root, rootEnd, "instantiationToken", token, sizeof(token))) {
+    const char *end = text + strlen(text);
+    const char *rootEnd = rootAttribute(text, "instantiationToken", token, sizeof(token));
+    if (!rootEnd) {
         free(text);
         return;
     }
@@ -341,77 +232,13 @@ static int typeOf(fmi3ValueReference vr) {
 
 /* --- loading --- */
 
-#ifndef _WIN32
-/* One copy of pythonfmu3's library per process. An importer that extracts the FMU afresh for
-   every run (fmpy's simulate_fmu does) loads a new copy of it each time from another folder;
-   hundreds of copies in one process ended, now and then, in a heap corruption at exit. The
-   first copy's path is kept in an environment variable named by a hash of the library's bytes
-   (so only an identical library is shared), and later loads take that copy if this process
-   has it loaded (RTLD_NOLOAD: the file itself may be gone). */
-static void *loadShared(const char *path) {
-    FILE *file = fopen(path, "rb");
-    if (!file) return dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);  /* dlerror() then says why */
-    unsigned long long hash = 14695981039346656037ULL;  /* FNV-1a, 64 bits */
-    unsigned char block[65536];
-    size_t n;
-    while ((n = fread(block, 1, sizeof(block), file)) > 0)
-        for (size_t i = 0; i < n; i++) hash = (hash ^ block[i]) * 1099511628211ULL;
-    fclose(file);
-    char name[64];
-    snprintf(name, sizeof(name), "GANTRY_CRANE_FMUS_PYTHONFMU_%016llx", hash);
-    const char *first = getenv(name);
-    void *library = first ? dlopen(first, RTLD_NOW | RTLD_LOCAL | RTLD_NOLOAD) : NULL;
-    if (library) return library;
-    /* never unloaded: its interpreter state outlives this layer, which a host may unload */
-    library = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
-    if (library) setenv(name, path, 1);
-    return library;
-}
-#endif
-
-/* Finds this library's folder and name and reads the modelDescription.xml; returns an error
-   text or NULL. The caller holds the loading lock. */
-static const char *identify(void) {
-    static const char *problem = NULL;
-    if (identified) return problem;
-    identified = 1;
-#ifdef _WIN32
-    static wchar_t path[MAX_PATH];
-    HMODULE self = NULL;
-    if (!GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
-                            (LPCWSTR)(void *)&identify, &self))
-        return problem = "cannot find the folder of the FMU's binary";
-    DWORD n = GetModuleFileNameW(self, path, MAX_PATH);
-    if (n == 0 || n >= MAX_PATH) return problem = "the path of the FMU's binary is too long";
-    wchar_t *slash = wcsrchr(path, L'\\');
-    if (!slash || (size_t)(slash - path) + 1 + wcslen(L"..\\..\\modelDescription.xml") + wcslen(INNER_NAME) >= MAX_PATH)
-        return problem = "the path of the FMU's binary is too long";
-    wchar_t *dot = wcsrchr(slash, L'.');
-    if (dot) *dot = L'\0';
-    WideCharToMultiByte(CP_UTF8, 0, slash + 1, -1, modelIdentifier, sizeof(modelIdentifier), NULL, NULL);
-    slash[1] = L'\0';
-    wcscpy(folderW, path);
-    WideCharToMultiByte(CP_UTF8, 0, folderW, -1, folder, sizeof(folder), NULL, NULL);
-    wcscpy(slash + 1, L"..\\..\\modelDescription.xml");
-    readModelDescription(_wfopen(path, L"rb"));
-#else
-    static char path[MAX_PATH_BYTES];
-    Dl_info info;
-    if (!dladdr((void *)&identify, &info) || !info.dli_fname)
-        return problem = "cannot find the folder of the FMU's binary";
-    const char *slash = strrchr(info.dli_fname, '/');
-    size_t dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
-    if (dir + strlen("../../modelDescription.xml") + strlen(INNER_NAME) + 1 > sizeof(path))
-        return problem = "the path of the FMU's binary is too long";
-    snprintf(modelIdentifier, sizeof(modelIdentifier), "%s", info.dli_fname + dir);
-    char *dot = strrchr(modelIdentifier, '.');
-    if (dot) *dot = '\0';
-    memcpy(folder, info.dli_fname, dir);
-    folder[dir] = '\0';
-    snprintf(path, sizeof(path), "%s../../modelDescription.xml", folder);
-    readModelDescription(fopen(path, "rb"));
-#endif
-    return NULL;
+/* Finds this library and reads its modelDescription.xml, once; returns an error text or NULL.
+   The caller holds the loading lock. */
+static const char *identifyFmu(void) {
+    char *description;
+    const char *problem = identify(&description);
+    readModelDescription(description);
+    return problem;
 }
 
 /* Loads a Python and the inner library from the folder of this one; returns an error text or
@@ -419,29 +246,9 @@ static const char *identify(void) {
 static const char *loadInner(void) {
     if (ready) return NULL;
     const char *problem;
-    if ((problem = identify())) return problem;
-    if (!innerLib) {
-        if ((problem = pythonEnsure(folder, python, sizeof(python)))) return problem;
-#ifdef _WIN32
-        wchar_t path[MAX_PATH];
-        wcscpy(path, folderW);
-        wcscat(path, INNER_NAME);
-        innerLib = LoadLibraryExW(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
-        if (!innerLib) return "cannot load binaries/x86_64-windows/pythonfmu-export.dll beside this one";
-        HMODULE pinned; /* never unloaded: its interpreter state outlives this layer, which a host may unload */
-        GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_PIN, path, &pinned);
-#else
-        char path[MAX_PATH_BYTES];
-        snprintf(path, sizeof(path), "%s%s", folder, INNER_NAME);
-        /* RTLD_LOCAL keeps the inner library's fmi3 names out of the global scope (see status_layer.c) */
-        innerLib = loadShared(path);
-        if (!innerLib) {
-            static char reason[MAX_PATH_BYTES + 256];
-            snprintf(reason, sizeof(reason), "%s", dlerror());
-            return reason;
-        }
-#endif
-    }
+    if ((problem = identifyFmu())) return problem;
+    if ((problem = loadInnerLibrary("cannot load binaries/x86_64-windows/pythonfmu-export.dll beside this one")))
+        return problem;
 #define LOOKUP(name) \
     if (!(api.name = (fmi3##name##TYPE *)lookup("fmi3" #name))) return "pythonfmu-export lacks fmi3" #name;
     LOOKUP(InstantiateModelExchange) LOOKUP(InstantiateCoSimulation) LOOKUP(FreeInstance)
@@ -505,19 +312,6 @@ static void innerLogger(fmi3InstanceEnvironment environment, fmi3Status status, 
 
 /* --- states --- */
 
-/* The states of a mask in words: "state A", "states A, B or C". */
-static void describe(int mask, char *out, size_t size) {
-    size_t count = 0, total = 0, used;
-    for (int bit = 0; bit < N_STATES; bit++) total += (mask >> bit) & 1;
-    used = (size_t)snprintf(out, size, total == 1 ? "state " : "states ");
-    for (int bit = 0; bit < N_STATES && used < size; bit++) {
-        if (!((mask >> bit) & 1)) continue;
-        const char *joint = count == 0 ? "" : (count + 1 == total ? " or " : ", ");
-        used += (size_t)snprintf(out + used, size - used, "%s%s", joint, STATE_NAMES[bit]);
-        count++;
-    }
-}
-
 /* fmi3OK if the instance may take ``function`` in its state and interface, else the refusal. */
 static fmi3Status allowed(Layer *l, const char *function, int mask, int kinds) {
     l->errorLogged = 0;
@@ -533,13 +327,11 @@ static fmi3Status allowed(Layer *l, const char *function, int mask, int kinds) {
                         "(fmi3InstantiateModelExchange)");
     if (l->state & mask) return fmi3OK;
     char states[512];
-    describe(mask, states, sizeof(states));
-    const char *current = STATE_NAMES[0];
-    for (int bit = 0; bit < N_STATES; bit++)
-        if (l->state == 1 << bit) current = STATE_NAMES[bit];
+    describe(mask, STATE_NAMES, N_STATES, states, sizeof(states));
     return refuse(l, function, "illegal call sequence: the instance is in state %s%s; %s is allowed only in %s",
-                  current, l->discarded && l->state == STEP_MODE ? " (the last fmi3DoStep returned fmi3Discard)" : "",
-                  function, states);
+                  stateName(l->state, STATE_NAMES, N_STATES),
+                  l->discarded && l->state == STEP_MODE ? " (the last fmi3DoStep returned fmi3Discard)" : "", function,
+                  states);
 }
 
 /* The status of a forwarded call: the inner one, fmi3Error if an error was logged meanwhile;
@@ -574,9 +366,9 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
                           fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                           fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage, const char *problem) {
     const char *name = instanceName ? instanceName : "";
-    LOCK();
+    lockLoading();
     const char *failure = loadInner();
-    UNLOCK();
+    unlockLoading();
     char reason[2 * MAX_MESSAGE];
     int tokenProblem = 0;
     if (failure) {
@@ -613,9 +405,7 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
     if (!l) return NULL;
     l->environment = environment;
     l->logMessage = logMessage;
-    l->instanceName = (char *)malloc(strlen(instanceName) + 1);
-    if (!l->instanceName) { free(l); return NULL; }
-    strcpy(l->instanceName, instanceName);
+    if (!(l->instanceName = copyString(instanceName))) { free(l); return NULL; }
     l->kind = kind;
     l->loggingOn = loggingOn ? 1 : 0;
     l->state = INSTANTIATED;
@@ -684,9 +474,9 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3UnlockPreemptionCallback unlockPreemption) {
     (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    LOCK();
-    identify();
-    UNLOCK();
+    lockLoading();
+    identifyFmu();
+    unlockLoading();
     char text[MAX_MESSAGE];
     snprintf(text, sizeof(text), "%s '%s': fmi3InstantiateScheduledExecution: not supported: this FMU declares "
              "Co-Simulation and Model Exchange only, no <ScheduledExecution>", modelIdentifier,
@@ -746,8 +536,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
         if (j == l->nCategories) {
             if (j == MAX_CATEGORIES)
                 return refuse(l, "fmi3SetDebugLogging", "more than %d different categories", MAX_CATEGORIES);
-            if (!(l->categories[j] = (char *)malloc(strlen(categories[i]) + 1))) return fmi3Error;
-            strcpy(l->categories[j], categories[i]);
+            if (!(l->categories[j] = copyString(categories[i]))) return fmi3Error;
             l->nCategories++;
         }
         l->categoryOn[j] = loggingOn ? 1 : 0;
@@ -771,9 +560,9 @@ static fmi3Status move(Layer *l, const char *function, fmi3Status status, int ne
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     BEGIN(EnterInitializationMode, INSTANTIATED, ANY)
-    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime)))
-        return refuse(l, "fmi3EnterInitializationMode", "startTime = %g s, stopTime = %g s: the start must be finite "
-                      "and the stop, if defined, not before it", startTime, stopTime);
+    char reason[MAX_MESSAGE];
+    if (!experimentAllowed(startTime, stopTimeDefined, stopTime, reason, sizeof(reason)))
+        return refuse(l, "fmi3EnterInitializationMode", "%s", reason);
     fmi3Status status = settle(l, "fmi3EnterInitializationMode",
                                api.EnterInitializationMode(l->inner, toleranceDefined, tolerance, startTime,
                                                            stopTimeDefined, stopTime));
@@ -885,15 +674,10 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         return refuse(l, "fmi3DoStep", "%s is NULL; all four output arguments must point to variables",
                       !eventHandlingNeeded ? "eventHandlingNeeded" : !terminateSimulation ? "terminateSimulation"
                       : !earlyReturn ? "earlyReturn" : "lastSuccessfulTime");
-    if (!(isfinite(communicationStepSize) && communicationStepSize > 0.0))
-        return refuse(l, "fmi3DoStep", "the communication step size is %g s; it must be a finite number > 0 s",
-                      communicationStepSize);
-    /* a step starts where the last one ended; the importer's own sum of the two may differ by rounding */
-    double tolerance = 1e-6 * communicationStepSize + 1e-12 * fabs(l->time);
-    if (!(fabs(currentCommunicationPoint - l->time) <= tolerance))
-        return refuse(l, "fmi3DoStep", "the step starts at t = %.16g s, but the instance is at t = %.16g s "
-                      "(the start time, or the end of the last step): a step must start where the last one ended",
-                      currentCommunicationPoint, l->time);
+    char reason[MAX_MESSAGE];
+    double tolerance;
+    if (!stepAllowed(l->time, currentCommunicationPoint, communicationStepSize, &tolerance, reason, sizeof(reason)))
+        return refuse(l, "fmi3DoStep", "%s", reason);
     if (l->stopTimeDefined && currentCommunicationPoint + communicationStepSize > l->stopTime + tolerance)
         return refuse(l, "fmi3DoStep", "the step ends at t = %.16g s, after the stop time %.16g s given to "
                       "fmi3EnterInitializationMode", currentCommunicationPoint + communicationStepSize, l->stopTime);
