@@ -162,11 +162,11 @@ def parts_of_the_run(steps):
 
     sys.path.insert(0, str(ROOT / "tests"))
     from fmi_instance import Instance
-    from cosim.exchange import _REAL_CALL
+    from cosim.exchange import _array_call
     boundary = []
     for name in ("plant", "controller"):
         instance = Instance(system.components[name].source, name)
-        get_real = _REAL_CALL(("fmi2GetReal", instance.slave.dll))
+        get_real = _array_call(ctypes.c_double, "2.0")(("fmi2GetReal", instance.slave.dll))
         refs, values = (ctypes.c_uint * 1)(), (ctypes.c_double * 1)()
         calls = 20000
 
