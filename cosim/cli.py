@@ -4,6 +4,8 @@ import os
 import sys
 from pathlib import Path
 
+import build_fmus
+
 from . import project_fmus, runner, scenario, scratch
 from .master import ALGORITHMS
 from .study import Pool, StudyStopped
@@ -55,7 +57,8 @@ def _apply_swaps(system, args, base_dir):
 
 def _apply_overrides(system, args, base_dir="."):
     _apply_swaps(system, args, base_dir)
-    for assignment in args.set or []:
+    from .identify import assignments
+    for assignment in [text for path in args.set_file or [] for text in assignments(path)] + (args.set or []):
         system.set(assignment)
     if args.stop_time is not None:
         system.stop_time = args.stop_time
@@ -151,6 +154,51 @@ def command_export_fmu(args):
     master = _checked(Master(system, args.algorithm, base_dir, lenient=args.lenient))
     path = container.export(master, args.output, args.algorithm, args.force, fmi=args.fmi or "2")
     print(f"{system.name}: wrote {path} ({args.algorithm}, step {system.step:g} s, stop time {system.stop_time:g} s)")
+    return 0
+
+
+def command_identify(args):
+    from . import identify, mapping
+    h = args.step
+    if not (h > 0 and h == h):
+        raise ConfigurationError([f"--step {h}: the plant's communication step must be a number > 0 s"])
+    if args.resample is not None and not args.resample > 0:
+        raise ConfigurationError([f"--resample {args.resample}: the step must be a number > 0 s"])
+    names = [n.strip() for n in args.params.split(",") if n.strip()]
+    if not names:
+        raise ConfigurationError(["--params: name the parameters to fit, e.g. plant.F_r0,plant.k_r"])
+    fixed = dict(identify.parse_assignment(text, "--fixed") for text in args.fixed or [])
+    start = dict(identify.parse_assignment(text, "--start") for text in args.start or [])
+    unknown = sorted(set(start) - set(names))
+    if unknown:
+        raise ConfigurationError([f"--start {name}: not one of the fitted parameters (--params)" for name in unknown])
+    recording = identify.read_recording(args.recording, identify.parse_columns(args.columns), h, args.resample)
+    plant = project_fmus.resolve(args.plant)
+    if not Path(plant).is_file():
+        raise ConfigurationError([f"--plant {args.plant}: neither a model of this project ({', '.join(build_fmus.MODELS)}) "
+                                  "nor an FMU file"])
+    out = args.out or RESULTS / f"identify-{Path(args.recording).stem}"
+    problem = identify.Problem(recording, plant, names, fixed, mapping.load(args.map) if args.map else None, h,
+                               out, start)
+
+    def progress(count, vector):
+        shown = ", ".join(f"{n.partition('.')[2]} = {v:.6g}" for n, v in zip(names, vector))
+        print(f"\r  evaluation {count}: {shown}   ", end="", file=sys.stderr, flush=True)
+    problem.progress = progress if sys.stderr.isatty() else None
+    print(f"identifying {', '.join(names)} of {args.plant} from {args.recording} ({len(recording.time)} rows "
+          f"every {recording.step:g} s)", flush=True)
+    try:
+        result, curves = identify.fit(problem, args.max_evaluations)
+    except identify.FitFailed as failed:
+        result, curves = failed.result
+        path, figure = identify.write(result, curves, problem, out)
+        print(identify.summary(result))
+        print(f"crane-cosim: {failed} (written to {path}, marked not converged)", file=sys.stderr)
+        return 1
+    path, figure = identify.write(result, curves, problem, out)
+    print(identify.summary(result))
+    print(f"  {result['evaluations']} evaluations; {path}, figure {figure}")
+    print(f"  use it: crane-cosim run SCENARIO --set-file {path}")
     return 0
 
 
@@ -279,6 +327,8 @@ def _study_options(parser):
 def _override_options(parser):
     """The options that change a system before it runs or is exported."""
     parser.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a start value")
+    parser.add_argument("--set-file", action="append", metavar="identified.json",
+                        help="set the parameters crane-cosim identify found (before any --set)")
     parser.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
     parser.add_argument("--map", action="append", metavar="[COMPONENT=]MAP.json",
                         help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
@@ -329,6 +379,26 @@ def main(argv=None):
                         help="the schedule inside: sequential, equal to run's gauss-seidel (default), or jacobi")
     packed.add_argument("--force", action="store_true", help="overwrite OUT.fmu if it exists")
     packed.set_defaults(handler=command_export_fmu, output_interval=None)
+    fitting = commands.add_parser("identify", help="fit plant parameters to a recorded run (force, x, theta)")
+    fitting.add_argument("recording", help="a CSV file: a run's results.csv or a testbed's log (SI units)")
+    fitting.add_argument("--plant", default="CranePlant", help="the plant: a model of this project or an FMU file "
+                         "(default CranePlant)")
+    fitting.add_argument("--params", required=True, metavar="plant.A,plant.B", help="the parameters to fit")
+    fitting.add_argument("--fixed", action="append", metavar="plant.PARAM=VALUE", help="a parameter held at a value")
+    fitting.add_argument("--start", action="append", metavar="plant.PARAM=VALUE",
+                         help="where the fit of a parameter starts (default: the FMU's start value)")
+    fitting.add_argument("--columns", metavar="time=T,F_a=F,x=X,theta=TH",
+                         help="the recording's columns for our names (default: time, controller.F_a or plant.F_a "
+                              "or F_a, plant.x or x, plant.theta or theta)")
+    fitting.add_argument("--map", metavar="MAP.json", help="how our names translate to the plant FMU's (as for --swap)")
+    fitting.add_argument("--step", type=float, default=0.005, metavar="H", help="the plant's communication step "
+                         "(default 0.005 s); the recording's time step must be a multiple of it")
+    fitting.add_argument("--resample", type=float, metavar="DT",
+                         help="resample the recording to a step of DT s (a multiple of H): positions linearly, the "
+                              "force held")
+    fitting.add_argument("--max-evaluations", type=int, default=200, help="of the plant, at most (default 200)")
+    fitting.add_argument("--out", type=Path, help="output folder (default: results/identify-RECORDING)")
+    fitting.set_defaults(handler=command_identify)
     animate = commands.add_parser("animate", help="draw runs as an animated crane, stacked lanes on one time base")
     animate.add_argument("runs", nargs="+", metavar="RUN_DIR", help="a folder crane-cosim run wrote")
     animate.add_argument("--out", type=Path, help="FILE.gif or FILE.mp4 (default: RUN_DIR/animation.gif)")

@@ -14,7 +14,8 @@ from pathlib import Path
 from .system import Component, ConfigurationError, Connection, Signal, System, read_document
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
-_SYSTEM_KEYS = {"extends", "description", "stop_time", "step", "output_interval", "components", "connections", "signals"}
+_SYSTEM_KEYS = {"extends", "description", "stop_time", "step", "output_interval", "components", "connections", "signals",
+                "set_file"}
 
 
 def names():
@@ -216,8 +217,19 @@ def from_data(name, data, resolve_fmu, base_dir, where=None):
         problems.note("components", "the scenario has no components")
     connections = _connections(data, problems)
     signals = _signals(data, problems)
+    files = data.get("set_file", [])
+    files = [files] if isinstance(files, str) else files
+    if not (isinstance(files, list) and all(isinstance(f, str) for f in files)):
+        problems.note("set_file", f"expected the path of an identified.json (crane-cosim identify) or a list of "
+                      f"them, got {_described(data['set_file'])}")
+        files = []
     if problems:
         raise ConfigurationError(problems)
     annotations = {k: v for k, v in data.items() if k not in _SYSTEM_KEYS}
-    return System(name, components, connections, signals, data.get("stop_time", 20.0), data.get("step", 0.005),
-                  data.get("description", ""), annotations, data.get("output_interval"))
+    system = System(name, components, connections, signals, data.get("stop_time", 20.0), data.get("step", 0.005),
+                    data.get("description", ""), annotations, data.get("output_interval"))
+    from .identify import assignments
+    for text in files:  # over the components' own parameters: the file is what the plant was fitted to
+        for assignment in assignments(Path(base_dir) / text, f"{problems.where}: set_file {text}"):
+            system.set(assignment)
+    return system

@@ -16,19 +16,40 @@ from .emulator import Emulator, Faults, Settings
 DECLARED = {v.name: v for v in (*contract.crane_model("TESTBED"), *contract.friction_model("TESTBED"))}
 
 
+def _identified(paths):
+    """The NAME=VALUE texts of the plant parameters in identified.json files (crane-cosim identify)."""
+    from cosim.identify import COMPONENT, assignments
+    from cosim.system import ConfigurationError
+    texts = []
+    for path in paths or []:
+        try:
+            found = assignments(path)
+        except ConfigurationError as error:
+            raise SystemExit(f"crane-testbed: {error}") from None
+        for text in found:
+            component, _, assignment = text.partition(".")
+            if component != COMPONENT:
+                raise SystemExit(f"crane-testbed: --set-file {path}: {text.partition('=')[0]} is not a parameter of "
+                                 f"the plant; the emulator takes {COMPONENT}.NAME with NAME one of {', '.join(DECLARED)}")
+            texts.append(assignment)
+    return texts
+
+
 def _plant(assignments):
+    """The emulated plant's parameters: the testbed set changed by [(option, "NAME=VALUE")]."""
     plant = dict(parameters.TESTBED)
-    for text in assignments or []:
+    for option, text in assignments:
         name, sep, value = text.partition("=")
         if not sep or name not in DECLARED:
-            raise SystemExit(f"crane-testbed: --set {text!r}: expected NAME=VALUE with NAME one of {', '.join(DECLARED)}")
+            raise SystemExit(f"crane-testbed: {option} {text!r}: expected NAME=VALUE with NAME one of "
+                             f"{', '.join(DECLARED)}")
         try:
             plant[name] = float(value)
         except ValueError:
-            raise SystemExit(f"crane-testbed: --set {text!r}: {value!r} is not a number") from None
+            raise SystemExit(f"crane-testbed: {option} {text!r}: {value!r} is not a number") from None
         problem = DECLARED[name].problem(plant[name])
         if problem:
-            raise SystemExit(f"crane-testbed: --set {text!r}: {problem}")
+            raise SystemExit(f"crane-testbed: {option} {text!r}: {problem}")
     return plant
 
 
@@ -39,6 +60,8 @@ def main(argv=None):
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="realtime")
     parser.add_argument("--peer", metavar="HOST:PORT", help="serve only datagrams from this address (default: any)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE", help="a plant parameter (M, m, l, g, F_r0, epsilon, k_r)")
+    parser.add_argument("--set-file", action="append", metavar="identified.json",
+                        help="the plant parameters crane-cosim identify found (before any --set)")
     parser.add_argument("--x-resolution", type=float, default=1e-4, help="cart encoder resolution [m]")
     parser.add_argument("--theta-resolution", type=float, default=0.1, help="swing encoder resolution [deg]")
     parser.add_argument("--noise-x", type=float, default=0.0, help="cart sensor noise, standard deviation [m]")
@@ -75,7 +98,9 @@ def main(argv=None):
             parser.error(f"--peer {args.peer!r}: expected HOST:PORT with PORT in [0, 65535]")
         peer = (host, int(port))
     logging.basicConfig(level=logging.INFO, format="crane-testbed: %(message)s")
-    settings = Settings(_plant(args.set), args.x_resolution, math.radians(args.theta_resolution), args.noise_x,
+    plant = _plant([*(("--set-file", text) for text in _identified(args.set_file)),
+                    *(("--set", text) for text in args.set or [])])
+    settings = Settings(plant, args.x_resolution, math.radians(args.theta_resolution), args.noise_x,
                         math.radians(args.noise_theta), args.rates, args.clock, args.watchdog, args.force_limit)
     try:
         emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port,
