@@ -162,6 +162,8 @@ def command_identify(args):
     h = args.step
     if not (h > 0 and h == h):
         raise ConfigurationError([f"--step {h}: the plant's communication step must be a number > 0 s"])
+    if args.max_evaluations < 1:
+        raise ConfigurationError([f"--max-evaluations {args.max_evaluations}: the fit needs at least one run"])
     if args.resample is not None and not args.resample > 0:
         raise ConfigurationError([f"--resample {args.resample}: the step must be a number > 0 s"])
     names = [n.strip() for n in args.params.split(",") if n.strip()]
@@ -177,7 +179,8 @@ def command_identify(args):
     if not Path(plant).is_file():
         raise ConfigurationError([f"--plant {args.plant}: neither a model of this project ({', '.join(build_fmus.MODELS)}) "
                                   "nor an FMU file"])
-    out = args.out or RESULTS / f"identify-{Path(args.recording).stem}"
+    source = Path(args.recording)
+    out = args.out or RESULTS / f"identify-{source.parent.name if source.stem == 'results' else source.stem}"
     problem = identify.Problem(recording, plant, names, fixed, mapping.load(args.map) if args.map else None, h,
                                out, start)
 
@@ -397,7 +400,8 @@ def main(argv=None):
                          help="resample the recording to a step of DT s (a multiple of H): positions linearly, the "
                               "force held")
     fitting.add_argument("--max-evaluations", type=int, default=200, help="of the plant, at most (default 200)")
-    fitting.add_argument("--out", type=Path, help="output folder (default: results/identify-RECORDING)")
+    fitting.add_argument("--out", type=Path, help="output folder (default: results/identify-NAME, NAME the "
+                         "recording's, or its folder's for a results.csv)")
     fitting.set_defaults(handler=command_identify)
     animate = commands.add_parser("animate", help="draw runs as an animated crane, stacked lanes on one time base")
     animate.add_argument("runs", nargs="+", metavar="RUN_DIR", help="a folder crane-cosim run wrote")

@@ -100,6 +100,10 @@ def main(argv=None):
     logging.basicConfig(level=logging.INFO, format="crane-testbed: %(message)s")
     plant = _plant([*(("--set-file", text) for text in _identified(args.set_file)),
                     *(("--set", text) for text in args.set or [])])
+    changed = {name: value for name, value in plant.items() if value != parameters.TESTBED[name]}
+    if changed:
+        logging.info("plant parameters changed from the testbed set: "
+                     + ", ".join(f"{name} = {value:.6g} {DECLARED[name].unit}" for name, value in changed.items()))
     settings = Settings(plant, args.x_resolution, math.radians(args.theta_resolution), args.noise_x,
                         math.radians(args.noise_theta), args.rates, args.clock, args.watchdog, args.force_limit)
     try:

@@ -109,6 +109,16 @@ def test_a_scenario_takes_identified_json(simulated, tmp_path):
         scenario.load(tmp_path / "bad.toml")
 
 
+def test_crane_testbed_refuses_an_identified_json_of_another_component(tmp_path):
+    import subprocess
+    import sys
+    path = tmp_path / "controller.json"
+    path.write_text(json.dumps({"parameters": {"controller.k_p": 2.0}, "converged": True}))
+    done = subprocess.run([sys.executable, "-m", "testbed.cli", "--set-file", path, "--port", "0"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1 and "controller.k_p is not a parameter of the plant" in done.stderr
+
+
 def _csv(path, header, rows):
     path.write_text(",".join(header) + "\n" + "".join(",".join(map(str, row)) + "\n" for row in rows))
     return path
@@ -164,6 +174,7 @@ def test_uneven_times_name_the_resample_option_which_mends_them(simulated, tmp_p
     (["--params", "plant.F_r0", "--start", "plant.F_r0=-1"], "plant.F_r0: the start value -1 is outside the range"),
     (["--params", "plant.F_r0", "--columns", "speed=v"], "--columns 'speed=v': expected NAME=COLUMN"),
     (["--params", "plant.F_r0", "--plant", "NoSuchPlant"], "--plant NoSuchPlant: neither a model of this project"),
+    (["--params", "plant.F_r0", "--max-evaluations", "0"], "--max-evaluations 0: the fit needs at least one run"),
 ])
 def test_bad_parameters_are_refused_before_any_simulation(simulated, tmp_path, options, message):
     assert message in _refused(simulated, *options, "--out", tmp_path / "out")
