@@ -72,6 +72,7 @@ def test_a_hil_recording_with_quantised_noisy_encoders_is_identified_back(start_
                                               noise_x=2e-4, noise_theta=math.radians(0.05)))
     system = scenario.load("hil-e1-proposed", project_fmus.resolve)
     system.components["plant"].parameters.update(port=server.address[1], timeout=0.5)
+    system.stop_time = 10.0  # the move and ten swings
     runner.run(system, tmp_path / "hil")
     done, found = _identify(tmp_path / "hil" / "results.csv", tmp_path / "fit")
     assert done.returncode == 0, done.stderr
