@@ -124,7 +124,7 @@ class Model:
     def _variable(self, reference, fmi_type):
         variable = self._by_reference.get(reference)
         if variable is None:
-            raise Refused(f"value reference {reference} is unknown; this model's are "
+            raise Refused(f"value reference {reference} is unknown; this model's value references are "
                           f"{min(self._by_reference)} to {max(self._by_reference)}")
         if self.FMI_TYPES[variable.kind] != fmi_type:
             raise Refused(f"{variable.name} (value reference {reference}) is of type "
