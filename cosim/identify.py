@@ -180,10 +180,14 @@ class Problem:
     limit: int = 200            # evaluations of the plant at most, the Jacobian's included
     last: dict = None           # the values of the last evaluation
     progress: object = None
+    master: Master = None       # the plant with the replayed force (``prepare``)
+
+    def _parameters(self, values):
+        """The plant component's parameters: the fixed ones and ``values`` {"plant.NAME": value}."""
+        return {name.partition(".")[2]: value for name, value in {**self.fixed, **values}.items()}
 
     def system(self, values):
-        parameters = {name.partition(".")[2]: value for name, value in {**self.fixed, **values}.items()}
-        plant = Component(COMPONENT, self.plant, parameters, self.mapping)
+        plant = Component(COMPONENT, self.plant, self._parameters(values), self.mapping)
         force = Signal("F_a", "csv", {"file": "force.csv", "column": "F_a", "interpolation": "hold"},
                        [f"{COMPONENT}.F_a"])
         r = self.recording
@@ -191,14 +195,16 @@ class Problem:
                       step=self.step, output_interval=r.step)
 
     def prepare(self):
-        """Write the force signal, check the names against the FMU, and take starts and ranges."""
+        """Write the force signal, load the plant, check the names against the FMU, and take starts
+        and ranges."""
         self.work.mkdir(parents=True, exist_ok=True)
         with open(self.work / "force.csv", "w", newline="") as file:
             writer = csv.writer(file)
             writer.writerow(["time", "F_a"])
             writer.writerows(zip(self.recording.time.tolist(), self.recording.F_a.tolist()))
-        master = Master(self.system({}), base_dir=self.work)
-        unit = master.units[COMPONENT]
+        # one master for every run of the fit: it applies the component's parameters at each run
+        self.master = Master(self.system({}), base_dir=self.work)
+        unit = self.master.units[COMPONENT]
         problems = []
         for name in [*self.names, *self.fixed]:
             component, _, variable = name.partition(".")
@@ -251,10 +257,10 @@ class Problem:
     def simulate(self, values):
         """{x, theta: arrays at the recording's times} of the plant with ``values`` {name: value}."""
         rows = []
-        master = Master(self.system(values), base_dir=self.work)
-        columns = master.columns()
+        self.master.system.components[COMPONENT].parameters = self._parameters(values)
+        columns = self.master.columns()
         try:
-            master.run(recorder=lambda t, row: rows.append(row))
+            self.master.run(recorder=lambda t, row: rows.append(row))
         except StepFailure as failure:
             shown = ", ".join(f"{n} = {v:.6g}" for n, v in values.items())
             raise ConfigurationError([f"the plant failed with {shown}: {failure}"]) from None

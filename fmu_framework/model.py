@@ -2,12 +2,12 @@
 
 A model subclass declares ``VARIABLES`` (see ``variables.Variable``) and implements
 ``compute_outputs`` and, if it has dynamics, ``start`` and ``step``; a model with continuous
-states for model exchange also names them in ``STATES`` and gives their derivative in
-``rates``, keeping them in ``self.state``. This class does the FMI side once for all models and both versions: it checks each
-value the importer sets (type, causality, variability in the current mode, finiteness, the
-declared range) and refuses a bad one with a log line at status error, which the native status
-layer turns into fmi2Error or fmi3Error. A step that cannot be computed is answered with
-Discard. The order of the calls themselves is checked by the status layers
+states for model exchange also names them in ``STATES``, keeps them in ``self.state`` and gives
+their derivative in ``rates``. This class does the FMI side once for all models and both
+versions: it checks each value the importer sets (type, causality, variability in the current
+mode, finiteness, the declared range) and refuses a bad one with a log line at status error,
+which the native status layer turns into fmi2Error or fmi3Error. A step that cannot be computed
+is answered with Discard. The order of the calls themselves is checked by the status layers
 (native/status_layer.c, native/status_layer3.c) before they get here.
 
 The model classes subclass this one alone and know no FMI version. The FMU's class is a model
