@@ -303,6 +303,13 @@ int stepAllowed(double time, double point, double step, double *tolerance, char 
     return 1;
 }
 
+void refusalText(char *text, size_t size, const char *instance, const char *function, const char *format,
+                 va_list args) {
+    char reason[MAX_MESSAGE];
+    vsnprintf(reason, sizeof(reason), format, args);
+    snprintf(text, size, "%s '%s': %s: %s", modelIdentifier, instance, function, reason);
+}
+
 char *copyString(const char *text) {
     char *copy = (char *)malloc(strlen(text) + 1);
     if (copy) strcpy(copy, text);

@@ -7,6 +7,7 @@
 #ifndef LAYER_COMMON_H
 #define LAYER_COMMON_H
 
+#include <stdarg.h>
 #include <stddef.h>
 
 #define MAX_MESSAGE 4096 /* bytes of a message to the importer */
@@ -79,6 +80,11 @@ int experimentAllowed(double start, int stopDefined, double stop, char *reason, 
    start time, or the end of its last step), and then how far the start may be off in
    ``*tolerance`` (unless NULL); else 0, and the reason in ``reason``. */
 int stepAllowed(double time, double point, double step, double *tolerance, char *reason, size_t size);
+
+/* The text of a refusal, "<model> '<instance>': <function>: <reason>", the reason formatted from
+   ``format`` and ``args`` (printf), into ``text``. */
+void refusalText(char *text, size_t size, const char *instance, const char *function, const char *format,
+                 va_list args);
 
 /* A copy of ``text`` (malloc'd), NULL if there is no memory. */
 char *copyString(const char *text);

@@ -145,12 +145,11 @@ static void forward(const Layer *l, fmi2Status status, fmi2String category, cons
 
 /* Logs "<model> '<instance>': <function>: <reason>" at fmi2Error and returns fmi2Error. */
 static fmi2Status refuse(const Layer *l, const char *function, const char *format, ...) {
-    char reason[MAX_MESSAGE], text[MAX_MESSAGE];
+    char text[MAX_MESSAGE];
     va_list args;
     va_start(args, format);
-    vsnprintf(reason, sizeof(reason), format, args);
+    refusalText(text, sizeof(text), l->instanceName, function, format, args);
     va_end(args);
-    snprintf(text, sizeof(text), "%s '%s': %s: %s", modelIdentifier, l->instanceName, function, reason);
     forward(l, fmi2Error, "logStatusError", text);
     return fmi2Error;
 }

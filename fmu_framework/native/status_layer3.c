@@ -291,12 +291,11 @@ static void forward(const Layer *l, fmi3Status status, fmi3String category, cons
 
 /* Logs "<model> '<instance>': <function>: <reason>" at fmi3Error and returns fmi3Error. */
 static fmi3Status refuse(const Layer *l, const char *function, const char *format, ...) {
-    char reason[MAX_MESSAGE], text[MAX_MESSAGE];
+    char text[MAX_MESSAGE];
     va_list args;
     va_start(args, format);
-    vsnprintf(reason, sizeof(reason), format, args);
+    refusalText(text, sizeof(text), l->instanceName, function, format, args);
     va_end(args);
-    snprintf(text, sizeof(text), "%s '%s': %s: %s", modelIdentifier, l->instanceName, function, reason);
     forward(l, fmi3Error, "logStatusError", text);
     return fmi3Error;
 }
