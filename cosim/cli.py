@@ -175,20 +175,29 @@ def command_identify(args):
     if unknown:
         raise ConfigurationError([f"--start {name}: not one of the fitted parameters (--params)" for name in unknown])
     recording = identify.read_recording(args.recording, identify.parse_columns(args.columns), h, args.resample)
-    plant = project_fmus.resolve(args.plant)
+    plant_name, given = args.plant or "CranePlant", {}
+    if args.scenario:  # its plant: the FMU (unless --plant) and its values, the fitted ones as starts
+        component = scenario.load(args.scenario, project_fmus.resolve).components.get(identify.COMPONENT)
+        if component is None:
+            raise ConfigurationError([f"--scenario {args.scenario}: it has no component {identify.COMPONENT!r} to "
+                                      "identify"])
+        plant_name = args.plant or component.source
+        given = dict(component.parameters)
+        start = {**{n: given[n.partition(".")[2]] for n in names if n.partition(".")[2] in given}, **start}
+    plant = project_fmus.resolve(plant_name)
     if not Path(plant).is_file():
-        raise ConfigurationError([f"--plant {args.plant}: neither a model of this project ({', '.join(build_fmus.MODELS)}) "
+        raise ConfigurationError([f"--plant {plant_name}: neither a model of this project ({', '.join(build_fmus.MODELS)}) "
                                   "nor an FMU file"])
     source = Path(args.recording)
     out = args.out or RESULTS / f"identify-{source.parent.name if source.stem == 'results' else source.stem}"
     problem = identify.Problem(recording, plant, names, fixed, mapping.load(args.map) if args.map else None, h,
-                               out, start)
+                               out, start, given=given)
 
     def progress(count, vector):
         shown = ", ".join(f"{n.partition('.')[2]} = {v:.6g}" for n, v in zip(names, vector))
         print(f"\r  evaluation {count}: {shown}   ", end="", file=sys.stderr, flush=True)
     problem.progress = progress if sys.stderr.isatty() else None
-    print(f"identifying {', '.join(names)} of {args.plant} from {args.recording} ({len(recording.time)} rows "
+    print(f"identifying {', '.join(names)} of {plant_name} from {args.recording} ({len(recording.time)} rows "
           f"every {recording.step:g} s)", flush=True)
     try:
         result, curves = identify.fit(problem, args.max_evaluations)
@@ -384,8 +393,11 @@ def main(argv=None):
     packed.set_defaults(handler=command_export_fmu, output_interval=None)
     fitting = commands.add_parser("identify", help="fit plant parameters to a recorded run (force, x, theta)")
     fitting.add_argument("recording", help="a CSV file: a run's results.csv or a testbed's log (SI units)")
-    fitting.add_argument("--plant", default="CranePlant", help="the plant: a model of this project or an FMU file "
-                         "(default CranePlant)")
+    fitting.add_argument("--plant", help="the plant: a model of this project or an FMU file (default CranePlant, "
+                         "or the --scenario's plant)")
+    fitting.add_argument("--scenario", metavar="NAME_OR_FILE",
+                         help="take the plant's parameters from a scenario: the fitted ones as starts, the others as "
+                              "they are there")
     fitting.add_argument("--params", required=True, metavar="plant.A,plant.B", help="the parameters to fit")
     fitting.add_argument("--fixed", action="append", metavar="plant.PARAM=VALUE", help="a parameter held at a value")
     fitting.add_argument("--start", action="append", metavar="plant.PARAM=VALUE",

@@ -28,8 +28,10 @@ MEASURED = (("x", "m"), ("theta", "rad"))
 COMPONENT = "plant"
 #: z of a two-sided 95 % interval of a normal distribution
 Z95 = 1.959963984540054
-#: the relative step of the finite differences of the Jacobian: well above the plant's
-#: integration tolerance (1e-10), well below the parameters' uncertainty
+#: the step of the finite differences of the Jacobian, relative to max(|value|, 1) in SI units: well
+#: above the plant's integration tolerance (1e-10), well below the parameters' uncertainty. Not
+#: scipy's relative step, which is relative to |value| alone and vanishes for a parameter that
+#: starts at 0 (a scenario without friction: F_r0 = 0), whose Jacobian would then be 0.
 DIFF_STEP = 1e-6
 
 
@@ -181,10 +183,14 @@ class Problem:
     last: dict = None           # the values of the last evaluation
     progress: object = None
     master: Master = None       # the plant with the replayed force (``prepare``)
+    given: dict = field(default_factory=dict)  # the plant's parameters of a scenario, NAME: value
+    _at: np.ndarray = None      # the parameters of the last residuals, and those residuals
+    _residuals: np.ndarray = None
 
     def _parameters(self, values):
-        """The plant component's parameters: the fixed ones and ``values`` {"plant.NAME": value}."""
-        return {name.partition(".")[2]: value for name, value in {**self.fixed, **values}.items()}
+        """The plant component's parameters: a scenario's (``given``), over them the fixed ones and
+        ``values`` {"plant.NAME": value}."""
+        return {**self.given, **{name.partition(".")[2]: value for name, value in {**self.fixed, **values}.items()}}
 
     def system(self, values):
         plant = Component(COMPONENT, self.plant, self._parameters(values), self.mapping)
@@ -267,6 +273,21 @@ class Problem:
         table = np.array(rows, dtype=float)
         return {name: table[:, columns.index(f"{COMPONENT}.{name}")] for name, _ in MEASURED}
 
+    def jacobian(self, vector):
+        """d residuals / d parameters at ``vector`` by forward differences (backward at an upper
+        bound), of step DIFF_STEP max(|value|, 1); the residuals at ``vector`` are the last ones."""
+        vector = np.asarray(vector, dtype=float)
+        at = self._residuals if np.array_equal(vector, self._at) else self.residuals(vector)
+        columns = []
+        for i, value in enumerate(vector):
+            h = DIFF_STEP * max(abs(value), 1.0)
+            if value + h > self.bounds[1][i]:
+                h = -h
+            moved = vector.copy()
+            moved[i] += h
+            columns.append((self.residuals(moved) - at) / h)
+        return np.column_stack(columns)
+
     def residuals(self, vector):
         if self.evaluations >= self.limit:
             raise _Exhausted
@@ -275,8 +296,10 @@ class Problem:
         self.evaluations += 1
         if self.progress is not None:
             self.progress(self.evaluations, vector)
-        return np.concatenate([(simulated[name] - self.recording.measured[name]) / self.scale[name]
-                               for name, _ in MEASURED])
+        self._at = np.array(vector, dtype=float)
+        self._residuals = np.concatenate([(simulated[name] - self.recording.measured[name]) / self.scale[name]
+                                          for name, _ in MEASURED])
+        return self._residuals
 
 
 def rms(problem, simulated):
@@ -295,7 +318,7 @@ def fit(problem, max_evaluations=200):
     start = [problem.start[name] for name in problem.names]
     before = problem.simulate(dict(problem.start))
     try:
-        found = least_squares(problem.residuals, start, bounds=problem.bounds, x_scale="jac", diff_step=DIFF_STEP,
+        found = least_squares(problem.residuals, start, jac=problem.jacobian, bounds=problem.bounds, x_scale="jac",
                               xtol=1e-10, ftol=1e-12, gtol=1e-10)
     except _Exhausted:
         values = problem.last
@@ -328,6 +351,7 @@ def _result(problem, values, before, after, found, message):
         "intervals": {name: [values[name] - w, values[name] + w] for name, w in zip(problem.names, half)},
         "start": dict(problem.start),
         "fixed": dict(problem.fixed),
+        "given": dict(problem.given),
         "ranges": {name: [lo, hi] for name, lo, hi in zip(problem.names, *problem.bounds)},
         "rms": {name: {"before": rms(problem, before)[name], "after": rms(problem, after)[name], "unit": unit}
                 for name, unit in MEASURED},

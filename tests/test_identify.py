@@ -98,6 +98,33 @@ def test_the_vendor_plant_through_its_map_file(vendor_fmu, tmp_path):
     assert found["ranges"]["plant.k_r"] == [-math.inf, 0.0]
 
 
+def test_the_plant_of_a_scenario_and_a_parameter_that_starts_at_zero(tmp_path):
+    """The simulation set (M = 4, m = 2.5, l = 1.5, no friction) with 2 N of friction added: with
+    --scenario the fit starts from its F_r0 = 0 and holds its masses and length."""
+    out = tmp_path / "g1"
+    done = cosim("run", "g1-proposed-xd1", "--set", "plant.F_r0=2", "--stop-time", "5", "--out", out)
+    assert done.returncode == 0, done.stderr
+    done = cosim("identify", out / "results.csv", "--scenario", "g1-proposed-xd1", "--params", "plant.F_r0",
+                 "--out", tmp_path / "fit")
+    assert done.returncode == 0, done.stderr
+    found = json.loads((tmp_path / "fit" / "identified.json").read_text())
+    assert found["start"] == {"plant.F_r0": 0.0} and found["given"]["M"] == 4.0
+    assert abs(found["parameters"]["plant.F_r0"] - 2.0) < 2e-6
+
+
+def test_columns_of_other_names(simulated, tmp_path):
+    run = recording.read(simulated)
+    path = _csv(tmp_path / "log.csv", ["seconds", "force", "pos", "angle"],
+                zip(run["time"], run["controller.F_a"], run["plant.x"], run["plant.theta"]))
+    done = cosim("identify", path, "--columns", "time=seconds,F_a=force,x=pos,theta=angle", "--params", "plant.F_r0",
+                 "--fixed", "plant.k_r=-1.2", "--out", tmp_path / "fit")
+    assert done.returncode == 0, done.stderr
+    found = json.loads((tmp_path / "fit" / "identified.json").read_text())
+    assert found["recording"]["columns"] == {"time": "seconds", "F_a": "force", "x": "pos", "theta": "angle"}
+    assert abs(found["parameters"]["plant.F_r0"] - 6.0) < 6e-6
+    assert "no column 'speed' (--columns x=speed)" in _refused(path, "--columns", "x=speed", "--params", "plant.F_r0")
+
+
 def test_a_scenario_takes_identified_json(simulated, tmp_path):
     identified = tmp_path / "identified.json"
     identified.write_text(json.dumps({"parameters": TRUE, "converged": True}))
@@ -176,6 +203,8 @@ def test_uneven_times_name_the_resample_option_which_mends_them(simulated, tmp_p
     (["--params", "plant.F_r0", "--columns", "speed=v"], "--columns 'speed=v': expected NAME=COLUMN"),
     (["--params", "plant.F_r0", "--plant", "NoSuchPlant"], "--plant NoSuchPlant: neither a model of this project"),
     (["--params", "plant.F_r0", "--max-evaluations", "0"], "--max-evaluations 0: the fit needs at least one run"),
+    (["--params", "plant.port", "--plant", "CraneTestbed"], "plant.port: a fixed Integer parameter; only Real "
+                                                             "parameters that can be set before initialization"),
 ])
 def test_bad_parameters_are_refused_before_any_simulation(simulated, tmp_path, options, message):
     assert message in _refused(simulated, *options, "--out", tmp_path / "out")
