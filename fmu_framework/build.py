@@ -5,7 +5,8 @@ The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in `
     modelDescription.xml              pythonfmu's XML completed (model_description.py);
                                       FMI 3.0: written whole (model_description3.py)
     binaries/linux64/<Model>.so       the status layer (native/status_layer.c, with what both
-                                      versions' layers share, native/layer_common.c), which loads
+                                      versions' layers share, native/layer_common.c, and the
+                                      guard of pythonfmu's exit, native/exit_guard.c), which loads
     binaries/linux64/pythonfmu-export.so   pythonfmu's own export library
     binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows
                                       (FMI 3.0: binaries/x86_64-linux and x86_64-windows, the
@@ -98,7 +99,7 @@ class Version:
     def native_sources(self):
         """The status layer's sources, compiled into one library per platform."""
         return (self.layer, NATIVE / "layer_common.c", NATIVE / "layer_common.h", NATIVE / "python_runtime.c",
-                NATIVE / "python_runtime.h")
+                NATIVE / "python_runtime.h", NATIVE / "exit_guard.c", NATIVE / "exit_guard.h")
 
     def export_library(self, platform):
         """The runtime's export library for a platform, from its wheel."""

@@ -23,6 +23,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "exit_guard.h"
 #include "python_runtime.h"
 
 #ifdef _WIN32
@@ -144,7 +145,8 @@ const char *identify(char **description) {
    folder; hundreds of copies in one process ended, now and then, in a heap corruption at exit.
    The first copy's path is kept in an environment variable named by a hash of the library's
    bytes (so only an identical library is shared), and later loads take that copy if this
-   process has it loaded (RTLD_NOLOAD: the file itself may be gone). */
+   process has it loaded (RTLD_NOLOAD: the file itself may be gone). A copy loaded afresh gets
+   its exit guard (exit_guard.c); where it cannot have one, ``python`` says why. */
 static void *loadShared(const char *path) {
     FILE *file = fopen(path, "rb");
     if (!file) return dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);  /* dlerror() then says why */
@@ -161,7 +163,14 @@ static void *loadShared(const char *path) {
     if (library) return library;
     /* never unloaded: its interpreter state outlives this layer, which a host may unload */
     library = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
-    if (library) setenv(name, path, 1);
+    if (!library) return NULL;
+    setenv(name, path, 1);
+    const char *unguarded = installExitGuard(library, path);
+    if (unguarded) {
+        size_t used = strlen(python);
+        snprintf(python + used, sizeof(python) - used, " (no exit guard for pythonfmu's library: %s; the process "
+                 "may abort at exit)", unguarded);
+    }
     return library;
 }
 #endif
