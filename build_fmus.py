@@ -1,11 +1,12 @@
-"""Build the project's FMUs: ``python build_fmus.py [--out DIR] [--fmi 2,3]``.
+"""Build the project's FMUs: ``python build_fmus.py [--out DIR] [--fmi 2,3] [--self-contained]``.
 
 CranePlant (fmu_plant/), CraneController and EnergyController (fmu_controller/), the
 hardware-in-the-loop bridge CraneTestbed (fmu_testbed/) and the blocks a closed loop packed as
 one FMU is assembled from (fmu_blocks/: Trajectory44, SwingDisturbance, LinearTransformation),
 each an FMI 2.0 co-simulation FMU made with pythonfmu, written to build/fmus/ by default; with
 ``--fmi 3`` also (or only) as FMI 3.0 FMUs made with pythonfmu3, written to build/fmus/fmi3/:
-co-simulation, and for CranePlant model exchange as well.
+co-simulation, and for CranePlant model exchange as well. ``--self-contained`` packs the Python
+the build runs in into each FMU (fmu_framework/packing.py), written to build/fmus/self-contained/.
 """
 import argparse
 import sys
@@ -32,6 +33,8 @@ NO_CROSS_CHECK = {
     "LinearTransformation": "a block of the closed-loop FMU (crane-cosim export-fmu)",
 }
 DEFAULT_OUT = PROJECT_ROOT / "build" / "fmus"
+#: where --self-contained builds go unless --out names a folder
+SELF_CONTAINED_OUT = DEFAULT_OUT / "self-contained"
 READMES = (PROJECT_ROOT / "fmu_plant" / "README.md", PROJECT_ROOT / "fmu_controller" / "README.md",
            PROJECT_ROOT / "fmu_testbed" / "README.md", PROJECT_ROOT / "fmu_blocks" / "README.md",
            PROJECT_ROOT / "docs" / "importing.md")
@@ -42,16 +45,18 @@ def fmi_folder(out_dir, fmi):
     return Path(out_dir) if fmi == "2" else Path(out_dir) / f"fmi{fmi}"
 
 
-def build_all(out_dir=DEFAULT_OUT, models=tuple(MODELS), log=print, fmi="2"):
-    """Build the named FMUs of one FMI version ("2" or "3") into ``fmi_folder(out_dir, fmi)``;
-    returns {model identifier: FMU path}."""
+def build_all(out_dir=DEFAULT_OUT, models=tuple(MODELS), log=print, fmi="2", self_contained=False):
+    """Build the named FMUs of one FMI version ("2" or "3") into ``fmi_folder(out_dir, fmi)``,
+    ``self_contained`` with the Python runtime packed (fmu_framework/packing.py); returns
+    {model identifier: FMU path}."""
     unknown = [name for name in models if name not in MODELS]
     if unknown:
         raise BuildError(f"unknown model(s) {', '.join(unknown)}; the models are {', '.join(MODELS)}")
     paths = {}
     for number, name in enumerate(models, start=1):
-        log(f"[{number}/{len(models)}] building {name} (FMI {fmi}.0)")
-        paths[name] = build_fmu(MODELS[name], name, fmi_folder(out_dir, fmi), log=log, fmi=fmi)
+        log(f"[{number}/{len(models)}] building {name} (FMI {fmi}.0{', self-contained' if self_contained else ''})")
+        paths[name] = build_fmu(MODELS[name], name, fmi_folder(out_dir, fmi), log=log, fmi=fmi,
+                                self_contained=self_contained)
     return paths
 
 
@@ -113,22 +118,29 @@ def write_cross_check(out_dir, paths, log=print):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder for the FMUs (default: %(default)s)")
+    parser.add_argument("--out", type=Path, help=f"folder for the FMUs (default: {DEFAULT_OUT}; with --self-contained "
+                                                 f"{SELF_CONTAINED_OUT})")
     parser.add_argument("models", nargs="*", default=list(MODELS), metavar="MODEL",
                         help=f"models to build (default: all of {', '.join(MODELS)})")
     parser.add_argument("--fmi", type=fmi_versions, default=("2",), metavar="VERSIONS",
                         help="FMI versions to build, 2, 3 or 2,3 (default: 2); FMI 3.0 FMUs go to OUT/fmi3/")
     parser.add_argument("--cross-check", type=Path, metavar="DIR",
                         help="also write the FMI cross-check files (<Model>_in.csv, _ref.csv, _ref.opt) into DIR")
+    parser.add_argument("--self-contained", action="store_true",
+                        help="pack the Python this build runs in into each FMU, so that it needs no Python on the "
+                             "target machine (docs/importing.md)")
     parser.add_argument("--update-readmes", action="store_true",
                         help="rewrite the variable tables in the model READMEs and docs/importing.md")
     args = parser.parse_args(argv)
     if args.update_readmes and (set(args.models) != set(MODELS) or "2" not in args.fmi):
         parser.error("--update-readmes needs all models built as FMI 2.0")
+    if args.self_contained and (args.update_readmes or args.cross_check):
+        parser.error("--update-readmes and --cross-check use the plain FMUs; build them without --self-contained")
+    out = args.out or (SELF_CONTAINED_OUT if args.self_contained else DEFAULT_OUT)
     if args.cross_check and "2" not in args.fmi:
         parser.error("--cross-check writes the files of the FMI 2.0 FMUs; build them (--fmi 2 or 2,3)")
     try:
-        built = {fmi: build_all(args.out, args.models, fmi=fmi) for fmi in args.fmi}
+        built = {fmi: build_all(out, args.models, fmi=fmi, self_contained=args.self_contained) for fmi in args.fmi}
         paths = built.get("2")
         if args.update_readmes:
             update_readmes(paths)

@@ -152,7 +152,8 @@ def command_export_fmu(args):
     system, base_dir = _load_system(args)
     _apply_overrides(system, args, base_dir)
     master = _checked(Master(system, args.algorithm, base_dir, lenient=args.lenient))
-    path = container.export(master, args.output, args.algorithm, args.force, fmi=args.fmi or "2")
+    path = container.export(master, args.output, args.algorithm, args.force, fmi=args.fmi or "2",
+                            self_contained=args.self_contained)
     print(f"{system.name}: wrote {path} ({args.algorithm}, step {system.step:g} s, stop time {system.stop_time:g} s)")
     return 0
 
@@ -390,6 +391,9 @@ def main(argv=None):
     packed.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel",
                         help="the schedule inside: sequential, equal to run's gauss-seidel (default), or jacobi")
     packed.add_argument("--force", action="store_true", help="overwrite OUT.fmu if it exists")
+    packed.add_argument("--self-contained", action="store_true",
+                        help="embed the project's FMUs with one packed Python runtime for all: the FMU then needs no "
+                             "Python on the target machine (docs/importing.md)")
     packed.set_defaults(handler=command_export_fmu, output_interval=None)
     fitting = commands.add_parser("identify", help="fit plant parameters to a recorded run (force, x, theta)")
     fitting.add_argument("recording", help="a CSV file: a run's results.csv or a testbed's log (SI units)")

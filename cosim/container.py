@@ -36,6 +36,8 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
+from fmu_framework import packing
+
 from . import project_fmus
 from .system import ConfigurationError
 from .units import complete as complete_units
@@ -276,7 +278,7 @@ def _signal_block(out, signal):
     return block, output, (description, declared[output], None)
 
 
-def export(master, path, algorithm="gauss-seidel", force=False, log=print, fmi="2"):
+def export(master, path, algorithm="gauss-seidel", force=False, log=print, fmi="2", self_contained=False):
     """Write the system of ``master`` as one FMU at ``path``; returns the path.
 
     Parameters
@@ -292,6 +294,10 @@ def export(master, path, algorithm="gauss-seidel", force=False, log=print, fmi="
         Receives the container builder's warnings, one line each.
     fmi : str
         The container's FMI version, "2" or "3"; every component must be an FMU of it.
+    self_contained : bool
+        Embed the project's FMUs built self-contained (build_fmus.py --self-contained) with one
+        Python runtime for all of them at the container's level (packing.share_runtime): the
+        closed loop then needs no Python on the target machine.
     """
     from fmu_manipulation_toolbox.container import FMUContainer
     from fmu_manipulation_toolbox.container.errors import FMUContainerError
@@ -304,6 +310,11 @@ def export(master, path, algorithm="gauss-seidel", force=False, log=print, fmi="
                                   f"FMI {fmi}.0 container embeds FMI {fmi}.0 FMUs only (export-fmu --fmi "
                                   f"{master.units[name].description.fmiVersion[0]} writes the other)" for name in other])
     laid_out = plan(master, fmi)
+    if self_contained:
+        for name, source in laid_out.files.items():
+            model = project_fmus.model_of(source, fmi)
+            if model is not None:
+                laid_out.files[name] = project_fmus.resolve(model, fmi=fmi, self_contained=True, log=log)
     order = laid_out.order() if algorithm == "gauss-seidel" else list(laid_out.files)
     system = master.system
     messages = []
@@ -339,6 +350,8 @@ def export(master, path, algorithm="gauss-seidel", force=False, log=print, fmi="
             except FMUContainerError as error:
                 raise ConfigurationError([f"fmucontainer refused the system: {error}"]) from None
             complete_units(built, laid_out.declared)
+            if self_contained:
+                packing.share_runtime(built)
             errors = [text for level, text in messages if level >= logging.ERROR]
             if errors:
                 raise ConfigurationError([f"fmucontainer: {text}" for text in errors])

@@ -3,6 +3,10 @@
 They are built on first use, and rebuilt when any of their sources is newer than the FMU, in
 FMI 2.0 or, asked for, FMI 3.0 (build_fmus.py --fmi).
 """
+from pathlib import Path
+
+from filelock import FileLock
+
 import build_fmus
 
 _SOURCES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "fmu_blocks", "testbed")
@@ -14,16 +18,37 @@ def _newest_source():
     return max(p.stat().st_mtime for p in [*files, root / "build_fmus.py"])
 
 
-def resolve(source, out_dir=build_fmus.DEFAULT_OUT, log=print, fmi="2"):
+def resolve(source, out_dir=None, log=print, fmi="2", self_contained=False):
     """The path of an FMU: a project model identifier is built if needed, as an FMU of FMI
-    version ``fmi`` ("2" or "3"); a path is returned as it is."""
+    version ``fmi`` ("2" or "3"), ``self_contained`` with the Python runtime packed, into
+    ``out_dir`` (default build/fmus/, or build/fmus/self-contained/); a path is returned as it is."""
     if source not in build_fmus.MODELS:
         return source
-    path = build_fmus.fmi_folder(out_dir, fmi) / f"{source}.fmu"
-    if not path.exists() or path.stat().st_mtime < _newest_source():
-        log(f"building {source}.fmu, FMI {fmi}.0 (missing or older than its sources)")
-        build_fmus.build_all(out_dir, [source], log=lambda line: None, fmi=fmi)
+    out_dir = out_dir or (build_fmus.SELF_CONTAINED_OUT if self_contained else build_fmus.DEFAULT_OUT)
+    folder = build_fmus.fmi_folder(out_dir, fmi)
+    path = folder / f"{source}.fmu"
+    if _stale(path):
+        folder.mkdir(parents=True, exist_ok=True)
+        # two processes (two runs at once, the test suite's workers) build one FMU once: the
+        # second waits, then finds it built
+        with FileLock(folder / ".build.lock"):
+            if _stale(path):
+                kind = ", self-contained" if self_contained else ""
+                log(f"building {source}.fmu, FMI {fmi}.0{kind} (missing or older than its sources)")
+                build_fmus.build_all(out_dir, [source], log=lambda line: None, fmi=fmi, self_contained=self_contained)
     return str(path)
+
+
+def _stale(path):
+    return not path.exists() or path.stat().st_mtime < _newest_source()
+
+
+def model_of(path, fmi="2"):
+    """The project model identifier whose FMU (plain, built here) ``path`` is, or None."""
+    for model in build_fmus.MODELS:
+        if Path(path).resolve() == (build_fmus.fmi_folder(build_fmus.DEFAULT_OUT, fmi) / f"{model}.fmu").resolve():
+            return model
+    return None
 
 
 def resolver(fmi="2", log=print):

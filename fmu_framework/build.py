@@ -43,12 +43,13 @@ import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 import fmpy
 import pythonfmu
 import pythonfmu3
 
-from . import model_description, model_description3
+from . import model_description, model_description3, packing
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
@@ -245,20 +246,25 @@ def python_record():
     return "\n".join(lines) + "\n"
 
 
-def compile_status_layer(platform, destination, version=VERSIONS["2"]):
-    """Compile a version's status layer for an FMI platform into ``destination`` (a file path)."""
-    target, _, flags, *_ = version.platforms[platform]
-    with tempfile.TemporaryDirectory(prefix="status_layer_") as scratch:
+def compile_library(target, sources, destination, flags=()):
+    """Compile C ``sources`` into a shared library at ``destination`` for a Zig ``target``, with
+    the FMI headers and warnings as errors."""
+    with tempfile.TemporaryDirectory(prefix="native_") as scratch:
         output = Path(scratch) / destination.name
         command = [sys.executable, "-m", "ziglang", "cc", "-target", target, "-shared", "-O2", "-Wall",
-                   "-Wextra", "-Werror", f"-I{FMI_HEADERS}", "-o", str(output),
-                   *(str(path) for path in version.native_sources if path.suffix == ".c"), *flags]
+                   "-Wextra", "-Werror", f"-I{FMI_HEADERS}", "-o", str(output), *map(str, sources), *flags]
         result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode != 0:
-            raise BuildError(f"compiling the status layer for {platform} failed:\n{' '.join(command)}\n"
+            raise BuildError(f"compiling {destination.name} for {target} failed:\n{' '.join(command)}\n"
                              f"{result.stdout}{result.stderr}")
         destination.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(output, destination)
+
+
+def compile_status_layer(platform, destination, version=VERSIONS["2"]):
+    """Compile a version's status layer for an FMI platform into ``destination`` (a file path)."""
+    target, _, flags, *_ = version.platforms[platform]
+    compile_library(target, (path for path in version.native_sources if path.suffix == ".c"), destination, flags)
 
 
 def status_layer(platform, cache, version=VERSIONS["2"]):
@@ -271,7 +277,31 @@ def status_layer(platform, cache, version=VERSIONS["2"]):
     return path
 
 
-def build_fmu(model_module, class_name, out_dir, log=print, fmi="2"):
+def build_platform(version):
+    """The FMI platform folder of the machine the build runs on, for a version ("linux64" ...)."""
+    suffix = {"linux": ".so", "win32": ".dll"}.get(sys.platform)
+    for platform, (_, library_suffix, *_) in version.platforms.items():
+        if library_suffix == suffix:
+            return platform
+    raise BuildError(f"a self-contained FMU packs the Python of a Linux or Windows build; this build runs on "
+                     f"{sys.platform}")
+
+
+def packed_starter(installation, platform, cache, version):
+    """native/packed_python.c compiled against ``installation``'s headers, once per Python into
+    ``cache``."""
+    source = NATIVE / "packed_python.c"
+    target, suffix, flags, *_ = version.platforms[platform]
+    digest = hashlib.sha256(source.read_bytes() + str(installation.include).encode()
+                            + platform.encode()).hexdigest()[:16]
+    path = cache / f"packed_python-{installation.runtime}-{platform}-{digest}{suffix}"
+    if not path.exists():
+        packing.starter(installation, path, lambda sources, out, extra: compile_library(
+            target, sources, out, [*extra, *(flag for flag in flags if flag.startswith("-f"))]))
+    return path
+
+
+def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contained=False):
     """Build one FMU into ``out_dir``; returns its path.
 
     Parameters
@@ -286,12 +316,21 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2"):
         Receives one line per stage.
     fmi : str
         The FMI version, "2" or "3" (a key of ``VERSIONS``).
+    self_contained : bool
+        Also pack the Python runtime this build runs in, for the build's platform (packing.py):
+        the FMU then needs no Python on the target machine.
     """
     if fmi not in VERSIONS:
         raise BuildError(f"FMI version {fmi!r} is not built here; the versions are {', '.join(VERSIONS)}")
     version = VERSIONS[fmi]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    installation = None
+    if self_contained:
+        try:
+            installation = packing.this_installation()
+        except packing.PackingError as error:
+            raise BuildError(f"{class_name}: {error}") from None
     model_class = getattr(importlib.import_module(model_module), class_name)
     sources = packed_sources(model_module, version)
     digest = hashlib.sha256()
@@ -299,35 +338,65 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2"):
         digest.update(path.encode() + b"\0" + sources[path].encode() + b"\0")
     for path in version.native_sources:
         digest.update(path.read_bytes())
+    if installation is not None:  # another FMU: another GUID, and Python module names of its own
+        digest.update(f"self-contained {sys.version}".encode())
     unique = f"{class_name.lower()}_{digest.hexdigest()[:10]}"
     if fmi == "2":
-        xml = model_description.model_description(model_class, digest.hexdigest(), project_version())
+        xml = model_description.model_description(model_class, digest.hexdigest(), project_version(),
+                                                  needs_execution_tool=not self_contained)
         entry = entry_module(unique, model_module, class_name)
     else:
         tool = f"gantry-crane-fmus {project_version()} (pythonfmu3 {pythonfmu3.__version__})"
-        xml = model_description3.model_description(model_class, digest.hexdigest(), project_version(), tool)
+        xml = model_description3.model_description(model_class, digest.hexdigest(), project_version(), tool,
+                                                   needs_execution_tool=not self_contained)
         entry = entry_module3(unique, model_module, class_name)
 
-    layers = {}
-    for platform in version.platforms:
+    contents = {"modelDescription.xml": xml}  # path in the FMU -> bytes, or the file to copy
+    for platform, (_, suffix, *_) in version.platforms.items():
         log(f"  {class_name}: status layer for {platform}")
-        layers[platform] = status_layer(platform, out_dir / ".native", version)
+        contents[f"binaries/{platform}/{class_name}{suffix}"] = status_layer(platform, out_dir / ".native", version)
+        contents[f"binaries/{platform}/{INNER_LIBRARY}{suffix}"] = version.export_library(platform)
+    contents["resources/slavemodule.txt"] = f"{unique}_entry".encode()
+    contents[f"resources/{unique}_entry.py"] = entry.encode()
+    for path in sorted(sources):
+        contents[f"resources/{unique}/{path}"] = sources[path].encode()
+    readme = PROJECT_ROOT / model_module.split(".")[0] / "README.md"
+    if readme.exists():
+        contents["documentation/README.md"] = readme
 
     fmu_path = out_dir / f"{class_name}.fmu"
     partial = fmu_path.with_suffix(".fmu.part")
-    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
-        fmu.writestr("modelDescription.xml", xml)
-        for platform, (_, suffix, *_) in version.platforms.items():
-            fmu.write(layers[platform], f"binaries/{platform}/{class_name}{suffix}")
-            fmu.write(version.export_library(platform), f"binaries/{platform}/{INNER_LIBRARY}{suffix}")
-        fmu.writestr("resources/python-runtime.txt", python_record())
-        fmu.writestr("resources/slavemodule.txt", f"{unique}_entry")
-        fmu.writestr(f"resources/{unique}_entry.py", entry)
-        for path in sorted(sources):
-            fmu.writestr(f"resources/{unique}/{path}", sources[path])
-        readme = PROJECT_ROOT / model_module.split(".")[0] / "README.md"
-        if readme.exists():
-            fmu.write(readme, "documentation/README.md")
+    with tempfile.TemporaryDirectory(prefix="probe_") as scratch, \
+            zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
+        record = python_record()
+        for name, content in contents.items():
+            fmu.write(content, name) if isinstance(content, Path) else fmu.writestr(name, content)
+        if installation is not None:
+            record += _pack_runtime(fmu, contents, class_name, fmi, out_dir, installation, Path(scratch), log)
+        fmu.writestr("resources/python-runtime.txt", record)
     partial.replace(fmu_path)  # never leave a half-written FMU under the final name
     log(f"  {class_name}: {fmu_path}")
     return fmu_path
+
+
+def _pack_runtime(fmu, contents, class_name, fmi, out_dir, installation, scratch, log):
+    """Pack the runtime of ``installation`` into ``fmu``, the modules found by running the FMU's
+    ``contents`` extracted into ``scratch``; returns the lines for python-runtime.txt."""
+    version = VERSIONS[fmi]
+    platform = build_platform(version)
+    for name, content in contents.items():
+        target = scratch / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(content, target) if isinstance(content, Path) else target.write_bytes(content)
+    (scratch / "resources" / "python-runtime.txt").write_text(python_record())
+    root = ElementTree.fromstring(contents["modelDescription.xml"])
+    token = root.get("guid") or root.get("instantiationToken")
+    log(f"  {class_name}: running it to find the modules it imports")
+    try:
+        imported, initialized = packing.probe(scratch, class_name, fmi, token, 0.005)
+        starter = packed_starter(installation, platform, out_dir / ".native", version)
+        log(f"  {class_name}: packing Python {installation.version[0]}.{installation.version[1]} for {platform}")
+        return "".join(f"{line}\n" for line in packing.pack(fmu, platform, installation, imported,
+                                                             scratch / "resources", starter, initialized))
+    except packing.PackingError as error:
+        raise BuildError(f"{class_name}: {error}") from None

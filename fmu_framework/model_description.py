@@ -23,7 +23,7 @@ def enumeration_type(model_class, variable):
     return f"{model_class.__name__}.{variable.name}"
 
 
-def model_description(model_class, guid_seed, version):
+def model_description(model_class, guid_seed, version, needs_execution_tool=True):
     """The complete modelDescription.xml of a model class, as bytes.
 
     Parameters
@@ -35,11 +35,14 @@ def model_description(model_class, guid_seed, version):
         sources gives the same GUID.
     version : str
         The model version written into the XML.
+    needs_execution_tool : bool
+        False for a self-contained FMU, which carries the Python it runs in.
     """
     instance = fmu_class(model_class, Fmi2Slave)(instance_name="modelDescription", resources=None)
     instance.guid = uuid.uuid5(uuid.NAMESPACE_URL, f"gantry-crane-fmus/{model_class.__name__}/{guid_seed}")
     instance.version = version
     root = instance.to_xml()
+    root.find("CoSimulation").set("needsExecutionTool", "true" if needs_execution_tool else "false")
     declared = {variable.name: variable for variable in model_class.VARIABLES}
     scalars = root.find("ModelVariables").findall("ScalarVariable")
     index = {scalar.get("name"): position + 1 for position, scalar in enumerate(scalars)}

@@ -30,7 +30,7 @@ def _number(value):
     return repr(float(value))
 
 
-def model_description(model_class, guid_seed, version, generation_tool):
+def model_description(model_class, guid_seed, version, generation_tool, needs_execution_tool=True):
     """The modelDescription.xml of the FMI 3.0 FMU of a model class, as bytes.
 
     Parameters
@@ -44,6 +44,9 @@ def model_description(model_class, guid_seed, version, generation_tool):
         The model version written into the XML.
     generation_tool : str
         The generationTool attribute.
+    needs_execution_tool : bool
+        False for a self-contained FMU, which carries the Python it runs in (FMI 3.0's default is
+        false, so the other FMUs say true).
     """
     token = uuid.uuid5(uuid.NAMESPACE_URL, f"gantry-crane-fmus/fmi3/{model_class.__name__}/{guid_seed}")
     name = model_class.__name__
@@ -51,10 +54,11 @@ def model_description(model_class, guid_seed, version, generation_tool):
                       description=getattr(model_class, "description", None) or model_class.__doc__ or name,
                       instantiationToken=f"{{{token}}}", generationTool=generation_tool, version=version,
                       variableNamingConvention="flat")
+    tool = {"needsExecutionTool": "true" if needs_execution_tool else "false"}
     if model_class.STATES:
-        ET.SubElement(root, "ModelExchange", modelIdentifier=name, needsCompletedIntegratorStep="false",
+        ET.SubElement(root, "ModelExchange", modelIdentifier=name, **tool, needsCompletedIntegratorStep="false",
                       **_NO_STATE)
-    ET.SubElement(root, "CoSimulation", modelIdentifier=name, canHandleVariableCommunicationStepSize="true",
+    ET.SubElement(root, "CoSimulation", modelIdentifier=name, **tool, canHandleVariableCommunicationStepSize="true",
                   hasEventMode="false", **_NO_STATE)
 
     variables = model_class.VARIABLES

@@ -61,6 +61,18 @@ def c_host(tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope="session")
+def host3(tmp_path_factory):
+    """tests/c_importer/host3.c compiled: the FMI 3.0 host in C."""
+    import subprocess
+
+    import fmpy
+    path = tmp_path_factory.mktemp("host3") / "host3"
+    subprocess.run(["cc", "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", path,
+                    Path(__file__).resolve().parent / "c_importer" / "host3.c", "-ldl"], check=True)
+    return path
+
+
 def c_host_environment(**extra):
     """The C host's environment: nothing preloaded and no Python path of ours; ``extra`` adds
     variables (None removes one)."""

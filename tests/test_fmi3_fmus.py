@@ -227,15 +227,6 @@ def test_many_instances_in_one_process(fmus3):
     assert done.stdout.split()[-1] == "1"
 
 
-@pytest.fixture(scope="module")
-def host3(tmp_path_factory):
-    import fmpy
-    path = tmp_path_factory.mktemp("host3") / "host3"
-    subprocess.run(["cc", "-O2", "-Wall", "-Werror", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", path,
-                    Path(__file__).resolve().parent / "c_importer" / "host3.c", "-ldl"], check=True)
-    return path
-
-
 def test_the_fmi3_twins_close_e1_in_a_c_host_without_python(fmus, fmus3, host3, tmp_path):
     folders = {m: extract(fmus3[m]) for m in ("CranePlant", "CraneController")}
     md = {m: read_model_description(fmus3[m]) for m in folders}

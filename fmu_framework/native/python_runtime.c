@@ -9,10 +9,14 @@
  * Search order, the first that loads wins:
  *   1. a Python already in the process (a Python host; or a libpython a host loaded itself);
  *   2. the library or installation folder named by GANTRY_CRANE_FMUS_PYTHON;
- *   3. the Python the FMU was built with (resources/python-runtime.txt, written by the build);
- *   4. linux64: the same library by its soname on the loader's search path;
+ *   3. the Python packed in a self-contained FMU (the record's "packed" line, packing.py): its
+ *      library beside this binary, started isolated by its own starter (packed_python.c); if it
+ *      is there but does not start, the search ends with that reason, as a half-started
+ *      interpreter must not meet a second one;
+ *   4. the Python the FMU was built with (resources/python-runtime.txt, written by the build);
+ *   5. linux64: the same library by its soname on the loader's search path;
  *      win64: the folders on PATH that hold python3.dll;
- *   5. the other Python versions the packed runtime runs on (the record's "runs-on"): on
+ *   6. the other Python versions the packed runtime runs on (the record's "runs-on"): on
  *      linux64 by soname, on win64 from the registry's PythonCore\3.X\InstallPath.
  * A candidate is refused when it is not a CPython, is older than the packed runtime needs, or
  * has no standard library where its home would be (Py_InitializeEx would abort the host).
@@ -48,6 +52,7 @@
 
 #define PATH_BYTES 4096
 #define MAX_VERSIONS 32
+#define MAX_PRELOADS 16
 #define RECORD "../../resources/python-runtime.txt"
 
 typedef int IsInitializedFn(void);
@@ -56,6 +61,8 @@ typedef void *SaveThreadFn(void);
 typedef const char *GetVersionFn(void);
 typedef wchar_t *DecodeLocaleFn(const char *, size_t *);
 typedef void SetPythonHomeFn(const wchar_t *);
+typedef void *LookupFn(const char *);
+typedef const char *StartPackedFn(LookupFn *, const char *, const char *const *, int, char *, size_t);
 
 /* The Python C API functions used here, from one library. */
 typedef struct {
@@ -76,6 +83,12 @@ typedef struct {
     int runsOn[MAX_VERSIONS]; /* the minors the packed runtime runs on, as recorded */
     int nRunsOn;
     int oldest;             /* the oldest of them */
+    char packed[PATH_BYTES]; /* a self-contained FMU: the folder of its packed libpython, relative
+                                to the binary's; "" for an FMU without one */
+    int packedMinor;        /* the packed Python's 3.minor */
+    char preload[MAX_PRELOADS][PATH_BYTES]; /* libraries its extension modules need, relative to
+                                               that folder, loaded before it in this order */
+    int nPreload;
 } Record;
 
 static Record record;
@@ -118,6 +131,14 @@ static void readRecord(const char *binaryFolder) {
         else if (strcmp(line, "library") == 0) snprintf(record.library, sizeof(record.library), "%s", value);
         else if (strcmp(line, "home") == 0) snprintf(record.home, sizeof(record.home), "%s", value);
         else if (strcmp(line, "version") == 0) sscanf(value, "3.%d", &record.minor);
+        else if (strcmp(line, "packed") == 0) {
+            char *minor = strrchr(value, ' ');
+            if (minor && sscanf(minor + 1, "3.%d", &record.packedMinor) == 1) {
+                *minor = '\0';
+                snprintf(record.packed, sizeof(record.packed), "%s", value);
+            }
+        } else if (strcmp(line, "preload") == 0 && record.nPreload < MAX_PRELOADS)
+            snprintf(record.preload[record.nPreload++], PATH_BYTES, "%s", value);
         else if (strcmp(line, "runs-on") == 0) {
             for (char *item = strtok(value, " "); item && record.nRunsOn < MAX_VERSIONS; item = strtok(NULL, " ")) {
                 int minor;
@@ -166,6 +187,28 @@ static void initialize(const PythonApi *api, const char *home) {
         api->initializeEx(0);
     }
     api->saveThread(); /* the thread state is kept: the interpreter is never finalized */
+}
+
+/* Starts the packed interpreter whose runtime folder python3.minor lies in ``folder`` (``separator``
+   between the parts of a path, ``extensions`` the name of its extension modules' folder) with its
+   ``start`` function and ``lookup``; writes ``chosen`` (naming ``shown``) and returns 1, or the
+   reason in ``failure`` and -1. */
+static int startPacked(StartPackedFn *start, LookupFn *lookup, const char *folder, char separator,
+                       const char *extensionFolder, const char *version, const char *shown, char *chosen, size_t size,
+                       char *failure, size_t failureSize) {
+    const char *what = "the Python packed in this FMU";
+    char home[PATH_BYTES + 32], zip[PATH_BYTES + 64], extensions[PATH_BYTES + 64], reason[1024];
+    snprintf(home, sizeof(home), "%s%cpython3.%d", folder, separator, record.packedMinor);
+    snprintf(zip, sizeof(zip), "%s%cpython3%d.zip", home, separator, record.packedMinor);
+    snprintf(extensions, sizeof(extensions), "%s%c%s", home, separator, extensionFolder);
+    const char *paths[2] = {zip, extensions};
+    const char *problem = start(lookup, home, paths, 2, reason, sizeof(reason));
+    if (problem) {
+        snprintf(failure, failureSize, "%s (%s) did not start: %s", what, shown, problem);
+        return -1;
+    }
+    snprintf(chosen, size, "%s: Python %s, %s, isolated", what, version, shown);
+    return 1;
 }
 
 #ifndef _WIN32
@@ -273,6 +316,53 @@ static int tryLibrary(const char *what, const char *name, const char *recordedHo
     return 1;
 }
 
+/* The library of the packed Python, for the starter's lookups. */
+static void *packedLibrary;
+static void *packedLookup(const char *name) { return dlsym(packedLibrary, name); }
+
+/* Starts the Python packed in a self-contained FMU (packing.py lays it out): 1 when it is up, 0
+   when it cannot be loaded (noted), -1 when it was loaded but did not start (the reason in
+   ``failure``: no other Python may be tried in this process then). */
+static int tryPacked(const char *binaryFolder, char *chosen, size_t size, char *failure, size_t failureSize) {
+    const char *what = "the Python packed in this FMU";
+    char folder[PATH_BYTES], resolved[PATH_BYTES], library[PATH_BYTES + 64], path[2 * PATH_BYTES], version[64];
+    snprintf(folder, sizeof(folder), "%s%s", binaryFolder, record.packed);
+    if (!realpath(folder, resolved)) {
+        note("%s: its folder %s is missing", what, folder);
+        return 0;
+    }
+    for (int i = 0; i < record.nPreload; i++) {
+        snprintf(path, sizeof(path), "%s/%s", resolved, record.preload[i]);
+        if (!dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE)) {
+            note("%s: %s", what, dlerror());
+            return 0;
+        }
+    }
+    snprintf(library, sizeof(library), "%s/libpython3.%d.so.1.0", resolved, record.packedMinor);
+    void *handle = dlopen(library, RTLD_NOW | RTLD_LOCAL); /* local until it is known to be the one */
+    PythonApi api;
+    if (!handle) {
+        note("%s: %s", what, dlerror());
+        return 0;
+    }
+    if (!bind(handle, &api) || versionOf(&api, version, sizeof(version)) != record.packedMinor) {
+        note("%s: %s is not the CPython 3.%d the build packed", what, library, record.packedMinor);
+        dlclose(handle);
+        return 0;
+    }
+    packedLibrary = dlopen(library, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE | RTLD_NOLOAD);
+    dlclose(handle);
+    snprintf(path, sizeof(path), "%s/python3.%d/start.so", resolved, record.packedMinor);
+    void *starter = packedLibrary ? dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE) : NULL;
+    StartPackedFn *start = starter ? (StartPackedFn *)dlsym(starter, "gantryStartPackedPython") : NULL;
+    if (!start) {
+        note("%s: %s", what, dlerror());
+        return 0;
+    }
+    return startPacked(start, packedLookup, resolved, '/', "lib-dynload", version, library, chosen, size, failure,
+                       failureSize);
+}
+
 const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size) {
     static char message[sizeof(tried) + 512];
     char soname[64], what[PATH_BYTES + 64];
@@ -317,6 +407,11 @@ const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size) {
         } else if (tryLibrary(what, named, NULL, chosen, size)) {
             return NULL;
         }
+    }
+    if (record.packed[0]) {
+        int started = tryPacked(binaryFolder, chosen, size, message, sizeof(message));
+        if (started > 0) return NULL;
+        if (started < 0) return message;
     }
     if (strcmp(record.platform, "linux64") == 0 && record.library[0] &&
         tryLibrary("the Python this FMU was built with", record.library, record.home, chosen, size))
@@ -421,6 +516,42 @@ static void folderOf(const wchar_t *path, wchar_t *folder) {
     }
 }
 
+/* The packed Python's DLL, for the starter's lookups. */
+static HMODULE packedModule;
+static void *packedLookup(const char *name) { return (void *)GetProcAddress(packedModule, name); }
+
+/* Starts the Python packed in a self-contained FMU (packing.py lays it out): 1 when it is up, 0
+   when it cannot be loaded (noted), -1 when it was loaded but did not start (the reason in
+   ``failure``: no other Python may be tried in this process then). */
+static int tryPacked(const char *binaryFolder, char *chosen, size_t size, char *failure, size_t failureSize) {
+    const char *what = "the Python packed in this FMU";
+    char folder[PATH_BYTES], version[64];
+    wchar_t folderW[MAX_PATH], path[MAX_PATH];
+    snprintf(folder, sizeof(folder), "%s%s", binaryFolder, record.packed);
+    MultiByteToWideChar(CP_UTF8, 0, folder, -1, folderW, MAX_PATH);
+    _snwprintf(path, MAX_PATH, L"%ls\\python3%d.dll", folderW, record.packedMinor);
+    HMODULE versioned = loadPinned(path); /* first, so that python3.dll's forwarders find it */
+    _snwprintf(path, MAX_PATH, L"%ls\\python3.dll", folderW);
+    HMODULE forwarder = versioned ? loadPinned(path) : NULL;
+    PythonApi api;
+    if (!versioned || !forwarder || !bindW(versioned, &api) ||
+        versionOf(&api, version, sizeof(version)) != record.packedMinor) {
+        note("%s: %s\\python3%d.dll is not a CPython 3.%d that loads (Windows error %lu)", what, folder,
+             record.packedMinor, record.packedMinor, (unsigned long)GetLastError());
+        return 0;
+    }
+    _snwprintf(path, MAX_PATH, L"%ls\\python3.%d\\start.dll", folderW, record.packedMinor);
+    HMODULE starter = loadPinned(path);
+    StartPackedFn *start = starter ? (StartPackedFn *)(void *)GetProcAddress(starter, "gantryStartPackedPython") : NULL;
+    if (!start) {
+        note("%s: %s\\python3.%d\\start.dll cannot be loaded (Windows error %lu)", what, folder, record.packedMinor,
+             (unsigned long)GetLastError());
+        return 0;
+    }
+    packedModule = versioned;
+    return startPacked(start, packedLookup, folder, '\\', "DLLs", version, folder, chosen, size, failure, failureSize);
+}
+
 const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size) {
     static char message[sizeof(tried) + 512];
     char what[PATH_BYTES + 64];
@@ -444,6 +575,11 @@ const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size) {
         MultiByteToWideChar(CP_UTF8, 0, named, -1, path, MAX_PATH);
         folderOf(path, folder);
         if (tryFolder(what, folder, chosen, size)) return NULL;
+    }
+    if (record.packed[0]) {
+        int started = tryPacked(binaryFolder, chosen, size, message, sizeof(message));
+        if (started > 0) return NULL;
+        if (started < 0) return message;
     }
     if (strcmp(record.platform, "win64") == 0 && record.home[0]) {
         MultiByteToWideChar(CP_UTF8, 0, record.home, -1, folder, MAX_PATH);
