@@ -8,6 +8,7 @@ libpython. There the C importer closes E1 with the self-contained FMUs, and runs
 of export-fmu, equal bit for bit to `crane-cosim run e1-proposed`; the plain FMUs fail there
 with the message that lists where they looked."""
 import glob
+import re
 import json
 import os
 import shlex
@@ -323,3 +324,34 @@ def test_a_folder_that_is_no_windows_python_is_refused_naming_what_it_lacks(tmp_
     (tmp_path / "Lib").mkdir()
     with pytest.raises(packing.PackingError, match="it has no python311.dll, python3.dll, os.py"):
         packing.windows_installation(tmp_path, (3, 11))
+
+
+def test_a_python_without_a_shared_library_is_refused_with_how_to_get_one(monkeypatch):
+    real = sysconfig.get_config_var
+    monkeypatch.setattr(sysconfig, "get_config_var", lambda name: 0 if name == "Py_ENABLE_SHARED" else real(name))
+    with pytest.raises(packing.PackingError, match="has no shared library.*--enable-shared"):
+        packing.this_installation()
+
+
+def test_a_build_without_strip_is_refused_naming_binutils(monkeypatch, tmp_path):
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    with pytest.raises(packing.PackingError, match="GNU strip, which is not on PATH: install binutils"):
+        packing._strip(Path(sys.executable), tmp_path / "stripped")
+
+
+def test_the_recorded_glibc_floor_is_what_objdump_reads(contained, tmp_path):
+    """A second reader of the symbol versions: binutils' objdump over every packed ELF file."""
+    objdump = shutil.which("objdump")
+    if objdump is None:
+        pytest.skip("objdump (binutils) is not installed")
+    folder = Path(extract(contained["2"]["CranePlant"], unzipdir=tmp_path / "plant"))
+    with zipfile.ZipFile(contained["2"]["CranePlant"]) as fmu:
+        record = json.loads(fmu.read(packing.RECORD))
+    newest = (0, 0)
+    for entry in record["files"]:
+        if ".so" in entry["path"]:
+            table = subprocess.run([objdump, "-T", folder / entry["path"]], capture_output=True, text=True).stdout
+            for major, minor in (tuple(map(int, v.split("."))) for v in
+                                 re.findall(r"GLIBC_(\d+\.\d+)", table)):
+                newest = max(newest, (major, minor))
+    assert record["glibc"] == f"{newest[0]}.{newest[1]}"
