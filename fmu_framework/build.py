@@ -12,7 +12,10 @@ The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in `
                                       (FMI 3.0: binaries/x86_64-linux and x86_64-windows, the
                                       layer native/status_layer3.c and pythonfmu3's library)
     resources/python-runtime.txt      the Python the build ran in, for a host that has none
-                                      (native/python_runtime.c reads it)
+                                      (native/python_runtime.c reads it); a self-contained
+                                      FMU's also names the Python packed in it (packing.py:
+                                      binaries/<platform>/libpython..., python3.X/, and
+                                      resources/packed-python.json)
     resources/slavemodule.txt         "<unique>_entry", the module pythonfmu imports
     resources/<unique>_entry.py       defines the model class as a subclass of the packed one
                                       (pythonfmu looks for the class in this file itself, and
