@@ -145,11 +145,6 @@ def worker(argv):
     result = hour_worker(argv[1], float(argv[2])) if kind == "hour" else \
         cycles_worker(kind, argv[1], argv[2], int(argv[3]), int(argv[4]))
     print(json.dumps(result))
-    # as crane-cosim does (cosim.cli.entry): no interpreter teardown with pythonfmu loaded
-    scratch.remove_all()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
 
 
 def _run_worker(*args):

@@ -478,20 +478,14 @@ def main(argv=None):
 
 
 def entry():
-    """The ``crane-cosim`` command: ``main``, then an exit that skips the interpreter's teardown.
+    """The ``crane-cosim`` command: ``main``, and its exit status.
 
-    With many copies of pythonfmu's native library loaded, the exit handlers ended now and then
-    in a heap-corruption abort ("corrupted double-linked list") after all work was done and
-    written. The status layer now loads one copy per process (``loadShared`` in
-    fmu_framework/native/status_layer.c); the command still ends with os._exit once its
-    streams are flushed, so that nothing in a teardown it does not need can change the exit
-    code ``main`` gave.
+    The command used to end with ``os._exit`` to skip the interpreter's teardown, after which
+    pythonfmu's library aborted now and then ("corrupted double-linked list"); the cause, the
+    library's state released twice at exit, is mended by the status layer's exit guard
+    (fmu_framework/native/exit_guard.c), so the command exits as any Python program does.
     """
-    code = main()
-    scratch.remove_all()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    sys.exit(main())
 
 
 if __name__ == "__main__":

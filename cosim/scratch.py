@@ -5,8 +5,8 @@ that folder. Extracting afresh for each run loads another copy of the FMU's libr
 time, because pythonfmu's library is never unloaded: about 1 MiB of resident memory per E1
 run, without bound over a study of thousands of runs.
 
-``atexit`` does not run in a process that ends with ``os._exit`` (crane-cosim does, see
-``cosim.cli.entry``); such a process calls ``remove_all`` first.
+The folders are removed at exit (``atexit``); a process that ends with ``os._exit`` calls
+``remove_all`` first.
 """
 import atexit
 import os

@@ -16,7 +16,6 @@ settings.register_profile("any-machine", deadline=None, suppress_health_check=[H
 settings.load_profile("any-machine")
 
 import build_fmus  # noqa: E402
-from cosim import scratch  # noqa: E402
 
 
 @pytest.fixture
@@ -113,21 +112,3 @@ def fmus(tmp_path_factory):
 def fmus3(tmp_path_factory):
     """{model identifier: path} of freshly built FMI 3.0 FMUs (build_fmus.py --fmi 3)."""
     return build_fmus.build_all(tmp_path_factory.mktemp("fmus3"), log=lambda line: None, fmi="3")
-
-
-_exit_status = [0]
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _exit_status[0] = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    """End the test process without the interpreter's teardown, as crane-cosim does (see
-    cosim.cli.entry): the results are reported by now. The teardown of processes that load the
-    FMUs stays under test in test_instances.py (a subprocess that must exit cleanly)."""
-    scratch.remove_all()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(_exit_status[0])
