@@ -10,7 +10,7 @@ that no section inherits another's memory. The sections do what tests/test_endur
 with its functions: the cycles of set A of each FMU (instantiate, start values, initialize, six
 steps, terminate, free), the resets of one instance with sets A and B in turn, and the hour of
 E1 with x_d a square wave (180 moves of 20 s between 0 and 0.6 m), run through
-``cosim.runner.run`` as ``crane-cosim run`` does: every row streamed to results.csv, then the
+``cosim.paper.runner.run`` as ``crane-cosim run`` does: every row streamed to results.csv, then the
 file read back for the metrics and the plot. Each CraneTestbed run meets a fresh lockstep
 emulator in a thread of the same process.
 
@@ -44,7 +44,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 import build_fmus  # noqa: E402
 import test_endurance as endurance  # noqa: E402
-from cosim import runner, scratch  # noqa: E402
+from cosim.paper import runner
+from cosim.engine import scratch  # noqa: E402
 from testbed.emulator import Emulator  # noqa: E402
 
 WARM_UP = 0.1  # the share of a section after which it is warm
@@ -239,7 +240,7 @@ def main():
     samples, total = hour["samples"], hour["samples"][-1][0]
     start, warm, end, growth, slope = _figures(samples, total, 3600.0)
     print(f"## 2. {args.hours:g} h of E1 with x_d a square wave ({hour['steps']} steps of 5 ms), one process, "
-          "through cosim.runner.run")
+          "through cosim.paper.runner.run")
     print()
     print("| figure | value |")
     print("|---|---|")

@@ -6,7 +6,7 @@ physics), the project's FMI 2.0 controller in both, side by side in one run.
 
 The plant does the same arithmetic in both, so the difference is what each version's calls
 cost the master: fmi2 or fmi3 getters, setters and doStep, bound once through ctypes
-(cosim/exchange.py). Prints the median, min and max wall time of the runs and the time per
+(cosim/engine/exchange.py). Prints the median, min and max wall time of the runs and the time per
 communication point, and checks that both give the same rows.
 """
 import argparse
@@ -23,13 +23,14 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 import host  # noqa: E402
 from c_fmus import VENDOR, VENDOR3, c_fmu  # noqa: E402
-from cosim import mapping, project_fmus, scenario, swap  # noqa: E402
-from cosim.master import Master  # noqa: E402
+from cosim import scenario, swap
+from cosim.paper import project_fmus  # noqa: E402
+from cosim.engine.master import Master  # noqa: E402
 
 
 def _system(fmu, seconds):
     system = scenario.load("e1-proposed", project_fmus.resolve)
-    swap.swap(system, "plant", str(fmu), mapping.load(VENDOR / "map.json"), scenario.SCENARIOS)
+    swap.swap(system, "plant", str(fmu), swap.load(VENDOR / "map.json"), scenario.SCENARIOS)
     system.stop_time = seconds
     return system
 

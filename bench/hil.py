@@ -42,8 +42,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import host  # noqa: E402
-from cosim import project_fmus, runner, scenario  # noqa: E402
-from cosim.realtime import Pacer, RealTime  # noqa: E402
+from cosim.paper import project_fmus, runner
+from cosim import scenario  # noqa: E402
+from cosim.engine.realtime import Pacer, RealTime  # noqa: E402
 from testbed import protocol  # noqa: E402
 
 MEASURES = {

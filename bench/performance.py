@@ -39,8 +39,9 @@ import host
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from cosim import project_fmus, scenario, ssp  # noqa: E402
-from cosim.master import Master  # noqa: E402
+from cosim.paper import project_fmus
+from cosim import scenario, ssp  # noqa: E402
+from cosim.engine.master import Master  # noqa: E402
 from crane import parameters  # noqa: E402
 from crane.closed_loop import proposed_loop  # noqa: E402
 from fmu_plant.crane_plant import MAX_SUBSTEPS  # noqa: E402
@@ -162,7 +163,7 @@ def parts_of_the_run(steps):
 
     sys.path.insert(0, str(ROOT / "tests"))
     from fmi_instance import Instance
-    from cosim.exchange import _array_call
+    from cosim.engine.exchange import _array_call
     boundary = []
     for name in ("plant", "controller"):
         instance = Instance(system.components[name].source, name)

@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from cosim.montecarlo import montecarlo  # noqa: E402
-from cosim.study import Pool, check_parameters, progress_printer  # noqa: E402
+from cosim.studies.montecarlo import montecarlo  # noqa: E402
+from cosim.studies.study import Pool, check_parameters, progress_printer  # noqa: E402
 
 SCENARIO = "e1-proposed"
 UNCERTAIN = [("plant.m", 0.2), ("plant.l", 0.1)]

@@ -1,8 +1,17 @@
-"""A general FMI 2.0 co-simulation master, and the paper's crane scenarios as data.
+"""crane-cosim: a general FMI co-simulation master, and beside it the paper's crane scenarios as data.
 
-Modules by concern: ``system`` (the description of a system: components, connections,
-parameters, signals), ``signals`` (inputs no FMU produces), ``scenario`` (scenario files),
-``ssp`` (SSP 1.0 reading and writing), ``master`` (stepping the FMUs), ``recording`` (results
-streamed to CSV), ``metrics``, ``plots``, ``report`` and ``cli`` (the ``crane-cosim`` command).
-The master knows nothing about cranes: it steps the FMUs a system names.
+The folders are the layers, and imports run one way only, from the top down
+(``tests/test_layers.py`` checks it):
+
+    cli.py, report.py        the ``crane-cosim`` command, and the paper's report that runs the rest
+    studies/, view/, export/ studies over many runs, seeing a run, a system packed as one FMU
+    paper/                   the paper's measures of a run: metrics, plots, the runner, the
+                             project's own FMUs, the scenarios
+    ssp/, swap.py            SSP files, and swapping a component with a map file
+    engine/                  the master: loading and checking FMUs, wiring, exchange, signals,
+                             real-time pacing, recording; knows FMI, not cranes
+    system.py, scenario.py   the system as data, and its TOML form
+
+``engine`` imports nothing of ``paper``, of ``crane/`` or of any FMU package: a crane scenario
+reaches it as data.
 """

@@ -1,14 +1,14 @@
 """``crane-cosim``: the command line over the cosim library (argument parsing only)."""
 import argparse
-import os
 import sys
 from pathlib import Path
 
 import build_fmus
 
-from . import project_fmus, runner, scenario, scratch
-from .master import ALGORITHMS
-from .study import Pool, StudyStopped
+from . import scenario
+from .engine.master import ALGORITHMS
+from .paper import project_fmus, runner
+from .studies.study import Pool, StudyStopped
 from .system import ConfigurationError
 
 RESULTS = Path.cwd() / "results"
@@ -38,7 +38,7 @@ def _pairs(option, values):
 
 
 def _apply_swaps(system, args, base_dir):
-    from . import mapping, swap
+    from . import swap
     swaps = _pairs("--swap", args.swap)
     maps = {}
     for text in args.map or []:
@@ -47,7 +47,7 @@ def _apply_swaps(system, args, base_dir):
             if len(swaps) != 1:
                 raise ConfigurationError([f"--map {text}: say which component it is for (--map COMPONENT=MAP.json)"])
             name, path = swaps[0][0], text
-        maps[name] = mapping.load(path)
+        maps[name] = swap.load(path)
     unused = set(maps) - {name for name, _ in swaps}
     if unused:
         raise ConfigurationError([f"--map for {', '.join(sorted(unused))}: that component is not swapped"])
@@ -57,7 +57,7 @@ def _apply_swaps(system, args, base_dir):
 
 def _apply_overrides(system, args, base_dir="."):
     _apply_swaps(system, args, base_dir)
-    from .identify import assignments
+    from .scenario import assignments
     for assignment in [text for path in args.set_file or [] for text in assignments(path)] + (args.set or []):
         system.set(assignment)
     if args.stop_time is not None:
@@ -80,7 +80,7 @@ def command_list(args):
 
 def _real_time(args):
     """The real-time settings of ``run`` (False without --real-time); its options need it."""
-    from .realtime import RealTime
+    from .engine.realtime import RealTime
     given = [option for option, value in (("--on-overrun", args.on_overrun), ("--priority", args.priority),
                                           ("--cpu", args.cpu), ("--lock-memory", args.lock_memory))
              if value is not None and value is not False]
@@ -137,7 +137,7 @@ def _checked(master):
 
 def command_export_ssp(args):
     from . import ssp
-    from .master import Master
+    from .engine.master import Master
     system, base_dir = _load_system(args)
     _apply_overrides(system, args, base_dir)
     path = ssp.write(_checked(Master(system, base_dir=base_dir, lenient=args.lenient)), args.output)
@@ -146,8 +146,8 @@ def command_export_ssp(args):
 
 
 def command_export_fmu(args):
-    from . import container
-    from .master import Master
+    from .export import container
+    from .engine.master import Master
     container.check_output(args.output, args.force)  # before anything is built or written
     system, base_dir = _load_system(args)
     _apply_overrides(system, args, base_dir)
@@ -159,7 +159,8 @@ def command_export_fmu(args):
 
 
 def command_identify(args):
-    from . import identify, mapping
+    from .studies import identify
+    from . import swap
     h = args.step
     if not (h > 0 and h == h):
         raise ConfigurationError([f"--step {h}: the plant's communication step must be a number > 0 s"])
@@ -191,7 +192,7 @@ def command_identify(args):
                                   "nor an FMU file"])
     source = Path(args.recording)
     out = args.out or RESULTS / f"identify-{source.parent.name if source.stem == 'results' else source.stem}"
-    problem = identify.Problem(recording, plant, names, fixed, mapping.load(args.map) if args.map else None, h,
+    problem = identify.Problem(recording, plant, names, fixed, swap.load(args.map) if args.map else None, h,
                                out, start, given=given)
 
     def progress(count, vector):
@@ -261,8 +262,8 @@ def _metric_line(record):
 
 
 def command_sweep(args):
-    from .study import check_parameters, progress_printer
-    from .sweep import parse_grid, sweep
+    from .studies.study import check_parameters, progress_printer
+    from .studies.sweep import parse_grid, sweep
     grids = [parse_grid(text) for text in args.grid]
     check_parameters(args.scenario, [name for name, _ in grids])  # also builds the FMUs before any worker starts
     out = args.out or RESULTS / f"sweep-{Path(args.scenario).stem}"
@@ -278,8 +279,8 @@ def command_sweep(args):
 
 
 def command_montecarlo(args):
-    from .montecarlo import SUMMARISED, montecarlo, parse_uncertain
-    from .study import check_parameters, progress_printer
+    from .studies.montecarlo import SUMMARISED, montecarlo, parse_uncertain
+    from .studies.study import check_parameters, progress_printer
     uncertain = [parse_uncertain(text) for text in args.uncertain or []]
     if not uncertain:
         raise ConfigurationError(["name at least one --uncertain COMPONENT.PARAMETER=P%"])
@@ -308,8 +309,8 @@ def command_montecarlo(args):
 
 
 def command_tune(args):
-    from .study import check_parameters, progress_printer
-    from .tune import parse_constraint, tune
+    from .studies.study import check_parameters, progress_printer
+    from .studies.tune import parse_constraint, tune
     scenarios = [s.strip() for s in args.scenarios.split(",")]
     params = [p.strip() for p in args.params.split(",")]
     constraints = [parse_constraint(text) for text in args.constraint or []]
@@ -344,7 +345,7 @@ def _override_options(parser):
                         help="set the parameters crane-cosim identify found (before any --set)")
     parser.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
     parser.add_argument("--map", action="append", metavar="[COMPONENT=]MAP.json",
-                        help="how our names translate to the swapped FMU's (see cosim/mapping.py)")
+                        help="how our names translate to the swapped FMU's (see cosim/swap.py)")
     parser.add_argument("--stop-time", type=float, metavar="T", help="stop time [s]")
     parser.add_argument("--step", type=float, metavar="H", help="communication step [s] (default 0.005)")
     parser.add_argument("--lenient", action="store_true",

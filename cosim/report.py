@@ -8,7 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import plots, project_fmus, recording, runner, scenario
+from . import scenario
+from .engine import recording
+from .paper import plots, project_fmus, runner
 
 REPORT_DATA = Path(__file__).resolve().parent / "report.toml"
 ANIMATION_FPS = 10  # the report's animations: small enough for a README
@@ -49,9 +51,9 @@ def _cell(value, fmt):
 
 def studies(settings, out_dir, log):
     """Run the report's Monte Carlo and tuning afresh; returns their Markdown lines."""
-    from .montecarlo import SUMMARISED, montecarlo
-    from .study import Pool
-    from .tune import parse_constraint, tune
+    from .studies.montecarlo import SUMMARISED, montecarlo
+    from .studies.study import Pool
+    from .studies.tune import parse_constraint, tune
     mc, tuning = settings["montecarlo"], settings["tune"]
     for folder in ("montecarlo", "tune"):
         shutil.rmtree(out_dir / folder, ignore_errors=True)  # the report's studies are always fresh

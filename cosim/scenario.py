@@ -1,4 +1,4 @@
-"""Scenario files: a system as data (TOML), shipped in ``cosim/scenarios/``.
+"""Scenario files: a system as data (TOML), shipped in ``cosim/paper/scenarios/``.
 
 A scenario names its components' FMUs (a model the project builds, such as "CranePlant", or a
 path to any .fmu), their parameters, the connections (none: outputs wire to inputs of the same
@@ -8,12 +8,15 @@ only its targets). The tables ``metrics`` (the Table 1 metric roles) and ``hardw
 scenario needs a testbed) are kept as annotations for the tools that read them. Any entry of
 the wrong shape, and any key the project does not read, is refused, naming the file and entry.
 """
+import json
+import math
 import tomllib
 from pathlib import Path
 
 from .system import Component, ConfigurationError, Connection, Signal, System, read_document
 
-SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+#: the paper's scenarios: data of the paper's layer (cosim/paper/), read here by name
+SCENARIOS = Path(__file__).resolve().parent / "paper" / "scenarios"
 _SYSTEM_KEYS = {"extends", "description", "stop_time", "step", "output_interval", "components", "connections", "signals",
                 "set_file"}
 
@@ -228,8 +231,33 @@ def from_data(name, data, resolve_fmu, base_dir, where=None):
     annotations = {k: v for k, v in data.items() if k not in _SYSTEM_KEYS}
     system = System(name, components, connections, signals, data.get("stop_time", 20.0), data.get("step", 0.005),
                     data.get("description", ""), annotations, data.get("output_interval"))
-    from .identify import assignments
     for text in files:  # over the components' own parameters: the file is what the plant was fitted to
         for assignment in assignments(Path(base_dir) / text, f"{problems.where}: set_file {text}"):
             system.set(assignment)
     return system
+
+
+def assignments(path, where=None):
+    """The "component.parameter=value" texts of an identified.json, as --set takes them
+    (``where`` names the option or the scenario entry in messages)."""
+    path = Path(path)
+    where = where or f"--set-file {path}"
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise ConfigurationError([f"{where}: {error.strerror or error}"]) from None
+    except json.JSONDecodeError as error:
+        raise ConfigurationError([f"{where}: not JSON ({error})"]) from None
+    parameters = document.get("parameters") if isinstance(document, dict) else None
+    if not isinstance(parameters, dict) or not parameters:
+        raise ConfigurationError([f"{where}: no 'parameters' object of name: value; it is written by "
+                                  "crane-cosim identify"])
+    if document.get("converged") is False:
+        raise ConfigurationError([f"{where}: its fit did not converge ({document.get('message', '')}); "
+                                  "identify again before using its values"])
+    texts = []
+    for name, value in parameters.items():
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+            raise ConfigurationError([f"{where}: {name} = {value!r}; a parameter's value is a finite number"])
+        texts.append(f"{name}={value!r}")
+    return texts

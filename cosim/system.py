@@ -17,9 +17,9 @@ class Component:
 
     ``source`` is a path to an .fmu file; ``parameters`` maps variable names to start values
     (parameters, or the start values of inputs; a Real in SI where the FMU declares a unit);
-    ``mapping`` (a ``cosim.mapping.Mapping``) translates our names and conventions to those of an
+    ``mapping`` (a ``cosim.swap.Mapping``) translates our names and conventions to those of an
     FMU that speaks its own. ``connectors`` are what a system file declares of the variables:
-    {name: (FMI type or None, ``cosim.transformations.SIUnit`` or None)}, checked against the FMU.
+    {name: (FMI type or None, ``cosim.engine.transformations.SIUnit`` or None)}, checked against the FMU.
     """
 
     name: str
@@ -32,7 +32,7 @@ class Component:
 @dataclass(frozen=True)
 class Connection:
     """An output of one component wired to an input of another; ``hops`` are the SSP connections
-    on its way (``cosim.transformations.Hop``), with their transformations and units."""
+    on its way (``cosim.engine.transformations.Hop``), with their transformations and units."""
 
     start_component: str
     start_variable: str
@@ -46,7 +46,7 @@ class Connection:
 
 @dataclass
 class Signal:
-    """An input signal that no FMU produces, declared as data (see ``cosim.signals``).
+    """An input signal that no FMU produces, declared as data (see ``cosim.engine.signals``).
 
     ``kind`` is "constant" (``value``), "csv" (``file``, ``column``, ``interpolation``) or
     "function" (``function`` as "module:name", keyword ``arguments``); ``targets`` are

@@ -6,7 +6,7 @@ import math
 import signal
 import sys
 
-from cosim.realtime import cpu_problems, prepare_process
+from cosim.engine.realtime import cpu_problems, prepare_process
 from crane import contract, parameters
 
 from .emulator import Emulator, Faults, Settings
@@ -18,7 +18,8 @@ DECLARED = {v.name: v for v in (*contract.crane_model("TESTBED"), *contract.fric
 
 def _identified(paths):
     """The NAME=VALUE texts of the plant parameters in identified.json files (crane-cosim identify)."""
-    from cosim.identify import COMPONENT, assignments
+    from cosim.scenario import assignments
+    from cosim.studies.identify import COMPONENT
     from cosim.system import ConfigurationError
     texts = []
     for path in paths or []:

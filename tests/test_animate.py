@@ -13,7 +13,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from PIL import Image
 
 from conftest import VENDOR
-from cosim import project_fmus, runner, scenario
+from cosim.paper import project_fmus, runner
+from cosim import scenario
 from cosim.system import ConfigurationError
 from cosim.view import animate, runs
 from cosim.view.scene import Scene

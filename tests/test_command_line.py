@@ -12,7 +12,9 @@ import zipfile
 
 import pytest
 
-from cosim import recording, runner, scenario
+from cosim.engine import recording
+from cosim.paper import runner
+from cosim import scenario
 from cosim_helpers import E1_BODY, cosim, results, write_scenario
 from fmi_instance import faulty_copy
 

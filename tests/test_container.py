@@ -16,7 +16,8 @@ from fmpy.util import write_csv
 from fmpy.validation import validate_fmu
 
 from conftest import VENDOR, c_host_environment
-from cosim import project_fmus, runner, scenario
+from cosim.paper import project_fmus, runner
+from cosim import scenario
 from cosim_helpers import cosim, results
 
 NAMES = scenario.names()

@@ -41,9 +41,10 @@ import pytest
 from fmpy import read_model_description
 
 import fmi_instance
-from cosim import scenario, scratch
-from cosim.master import Master
-from cosim.recording import CsvRecorder
+from cosim import scenario
+from cosim.engine import scratch
+from cosim.engine.master import Master
+from cosim.engine.recording import CsvRecorder
 from cosim.system import Signal
 from crane import parameters
 from crane.closed_loop import proposed_loop

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import VENDOR
-from cosim import recording
+from cosim.engine import recording
 from cosim_helpers import cosim
 
 

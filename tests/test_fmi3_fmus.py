@@ -8,7 +8,6 @@ import re
 import subprocess
 import sys
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +18,7 @@ from fmpy.validation import validate_fmu
 
 import build_fmus
 from conftest import c_host_environment
-from cosim import recording
+from cosim.engine import recording
 from cosim_helpers import cosim
 
 STATES = ("x", "x_dot", "theta", "theta_dot")

@@ -1,5 +1,5 @@
 """Fuzzing (hypothesis) of the three parsers that read outside input: map files
-(``cosim.mapping.from_data`` and ``load``), SSP files (``cosim.ssp.read``: the .ssd XML and the
+(``cosim.swap.from_data`` and ``load``), SSP files (``cosim.ssp.read``: the .ssd XML and the
 .ssp archive) and testbed datagrams (``testbed.protocol.decode``).
 
 Each must return a valid result or refuse with its own exception, whose message says where the
@@ -31,9 +31,9 @@ import pytest
 from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
-from cosim import mapping, scenario, ssp
+from cosim import scenario, ssp, swap
 from cosim.system import Component, ConfigurationError, Connection, Signal, System
-from cosim.transformations import Hop
+from cosim.engine.transformations import Hop
 from testbed import protocol
 from testbed.protocol import COMMAND, STATE, Command, ProtocolError, State
 
@@ -135,12 +135,12 @@ maps = (st.fixed_dictionaries({"ports": tables, "parameters": tables}, optional=
 
 
 def assert_valid_mapping(result, data):
-    assert isinstance(result, mapping.Mapping)
+    assert isinstance(result, swap.Mapping)
     for key in ("ports", "parameters"):
         table = getattr(result, key)
         assert isinstance(table, dict) and set(table) == set(data.get(key, {}))
         for ours, target in table.items():
-            assert isinstance(ours, str) and isinstance(target, mapping.Target)
+            assert isinstance(ours, str) and isinstance(target, swap.Target)
             assert isinstance(target.name, str) and target.name
             assert isinstance(target.factor, float) and math.isfinite(target.factor) and target.factor != 0
             assert isinstance(target.offset, float) and math.isfinite(target.offset)
@@ -152,7 +152,7 @@ def assert_valid_mapping(result, data):
 @settings(FUZZ, max_examples=800)
 @given(maps)
 def test_any_json_map_is_read_or_refused_naming_the_map(data):
-    result, error = outcome(lambda: mapping.from_data(data, "fuzz-map.json"), ConfigurationError)
+    result, error = outcome(lambda: swap.from_data(data, "fuzz-map.json"), ConfigurationError)
     if error is None:
         assert_valid_mapping(result, data)
     else:
@@ -175,7 +175,7 @@ map_files = st.one_of(
 def test_any_map_file_is_read_or_refused_naming_the_file(work, content):
     path = work / "map.json"
     path.write_bytes(content)
-    result, error = outcome(lambda: mapping.load(path), ConfigurationError)
+    result, error = outcome(lambda: swap.load(path), ConfigurationError)
     if error is None:
         assert_valid_mapping(result, json.loads(content.decode("utf-8")))
     else:
@@ -444,7 +444,7 @@ def extraction_sandbox(work):
         for child in scratch_dir.iterdir():
             shutil.rmtree(child)
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(tempfile, "tempdir", str(scratch_dir))  # where cosim.scratch.folder makes its folders
+        patch.setattr(tempfile, "tempdir", str(scratch_dir))  # where cosim.engine.scratch.folder makes its folders
         yield inputs, check
 
 
@@ -564,7 +564,7 @@ def _deflate_garbage(data, at):
 
 MINI = ("SystemStructure.ssd", MINI_SSD)
 FOUND = [
-    # cosim.mapping.from_data, cosim.mapping.load (cosim.system.read_document)
+    # cosim.swap.from_data, cosim.swap.load (cosim.system.read_document)
     pytest.param("from_data", {"ports": {"x": {"name": "a", "factor": 10 ** 309}}},
                  id="map-integer-factor-beyond-float"),
     pytest.param("map", b"\x80", id="map-file-not-utf-8"),
@@ -605,7 +605,7 @@ def test_inputs_found_by_fuzzing_are_refused(work, reader, content):
     folder = work / "found"
     folder.mkdir(exist_ok=True)
     if reader == "from_data":
-        where, read = "found.json", lambda: mapping.from_data(content, "found.json")
+        where, read = "found.json", lambda: swap.from_data(content, "found.json")
     else:
         path = folder / {"map": "map.json", "ssd": "found.ssd", "ssp": "found.ssp"}[reader]
         shutil.rmtree(path, ignore_errors=True)
@@ -614,7 +614,7 @@ def test_inputs_found_by_fuzzing_are_refused(work, reader, content):
             path.mkdir()
         else:
             path.write_bytes(content)
-        where, read = str(path), (lambda: mapping.load(path)) if reader == "map" else (lambda: ssp.read(path))
+        where, read = str(path), (lambda: swap.load(path)) if reader == "map" else (lambda: ssp.read(path))
     with extraction_sandbox(work) as (inputs, check):
         result, error = outcome(read, ConfigurationError)
         check()

@@ -7,8 +7,9 @@ import time
 import numpy as np
 import pytest
 
-from cosim import project_fmus, runner, scenario
-from cosim.runner import RunFailed
+from cosim.paper import project_fmus, runner
+from cosim import scenario
+from cosim.paper.runner import RunFailed
 from cosim_helpers import results
 from fmi_instance import OK, Instance
 from testbed import protocol

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from conftest import VENDOR
-from cosim import project_fmus, recording, runner, scenario
+from cosim.paper import project_fmus, runner
+from cosim.engine import recording
+from cosim import scenario
 from cosim.system import ConfigurationError
 from cosim_helpers import cosim
 from testbed.emulator import Settings

@@ -3,7 +3,8 @@ functions with the same step ordering, for Gauss-Seidel and for Jacobi."""
 import numpy as np
 import pytest
 
-from cosim import runner, scenario
+from cosim.paper import runner
+from cosim import scenario
 from crane import parameters
 from crane.closed_loop import proposed_loop
 from cosim_helpers import E1_BODY, results, write_scenario

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim import project_fmus, runner, scenario
+from cosim.paper import project_fmus, runner
+from cosim import scenario
 from crane import parameters
 
 ROOT = Path(__file__).resolve().parent.parent

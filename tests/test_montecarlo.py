@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from cosim.montecarlo import design, parse_uncertain
+from cosim.studies.montecarlo import design, parse_uncertain
 from cosim.system import ConfigurationError
 from cosim_helpers import cosim
 

@@ -2,7 +2,7 @@
 import os
 from pathlib import Path
 
-from cosim import project_fmus
+from cosim.paper import project_fmus
 
 
 def test_built_on_first_use_and_rebuilt_when_older_than_the_sources(tmp_path):

@@ -32,7 +32,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from cosim import scenario
-from cosim.master import ALGORITHMS, Master
+from cosim.engine.master import ALGORITHMS, Master
 from crane.dynamics import energy
 from crane.integrate import advance
 from crane.laws import SATURATIONS, actuator_force, energy_force, proposed_force

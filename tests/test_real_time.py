@@ -18,9 +18,11 @@ import time
 import numpy as np
 import pytest
 
-from cosim import project_fmus, realtime, runner, scenario
-from cosim.realtime import OVERRUN_TOLERANCE, SPIN, Pacer, RealTime
-from cosim.runner import RunFailed
+from cosim.paper import project_fmus, runner
+from cosim.engine import realtime
+from cosim import scenario
+from cosim.engine.realtime import OVERRUN_TOLERANCE, SPIN, Pacer, RealTime
+from cosim.paper.runner import RunFailed
 from cosim.system import ConfigurationError
 from cosim_helpers import cosim, results
 

@@ -106,8 +106,9 @@ def test_a_system_file_may_call_only_the_projects_signal_functions(fmus, tmp_pat
 def test_every_scenario_reads_back_unchanged_from_its_export(tmp_path):
     """export-ssp then run --system: the same components, parameters, connections, signals,
     experiment and annotations, for every shipped scenario; and no warning."""
-    from cosim import project_fmus, scenario
-    from cosim.master import Master
+    from cosim.paper import project_fmus
+    from cosim import scenario
+    from cosim.engine.master import Master
     for name in scenario.names():
         system = scenario.load(name, project_fmus.resolve)
         master = Master(system, base_dir=scenario.SCENARIOS)

@@ -14,8 +14,10 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from cosim import recording, runner, ssp
-from cosim.runner import RunFailed
+from cosim.engine import recording
+from cosim.paper import runner
+from cosim import ssp
+from cosim.paper.runner import RunFailed
 from cosim.system import ConfigurationError
 from cosim_helpers import cosim
 

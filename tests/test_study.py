@@ -5,8 +5,10 @@ import csv
 
 import pytest
 
-from cosim import project_fmus, runner, scenario, study
-from cosim.study import Pool, Run, Study
+from cosim.paper import project_fmus, runner
+from cosim import scenario
+from cosim.studies import study
+from cosim.studies.study import Pool, Run, Study
 from cosim.system import ConfigurationError
 
 SCENARIO = "e1-proposed"
@@ -109,7 +111,7 @@ def test_a_worker_that_dies_stops_the_study_keeping_the_finished_runs(tmp_path):
     study stops with a message that says how to resume, and the finished rows stay."""
     import os
     import signal
-    from cosim.study import StudyStopped
+    from cosim.studies.study import StudyStopped
     study = Study(tmp_path, "test", {"case": 8}, ["controller.k_p"], [SCENARIO])
     with Pool(1) as workers:
         def kill_after_the_first(count, total, skipped, failed, seconds):

@@ -3,7 +3,7 @@ import csv
 
 import pytest
 
-from cosim.sweep import parse_grid
+from cosim.studies.sweep import parse_grid
 from cosim.system import ConfigurationError
 from cosim_helpers import cosim
 

@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from cosim.study import Run, evaluate
+from cosim.studies.study import Run, evaluate
 from cosim.system import ConfigurationError
-from cosim.tune import parse_constraint
+from cosim.studies.tune import parse_constraint
 from cosim_helpers import cosim
 
 

@@ -16,8 +16,10 @@ import pytest
 from fmpy import simulate_fmu
 
 from conftest import VENDOR
-from cosim import recording, runner, scenario
-from cosim.runner import RunFailed
+from cosim.engine import recording
+from cosim.paper import runner
+from cosim import scenario
+from cosim.paper.runner import RunFailed
 from cosim.system import ConfigurationError
 from cosim_helpers import cosim
 

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from PIL import ImageGrab
 
-from cosim import project_fmus, runner, scenario
+from cosim.paper import project_fmus, runner
+from cosim import scenario
 from cosim.view.scene import CART, LOAD
 
 PATIENCE = 120.0  # [s] to wait for an event before the test fails

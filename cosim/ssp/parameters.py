@@ -8,7 +8,7 @@ takes for a variable (a Real in SI where the FMU declares a unit).
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..transformations import Linear, Mapping
+from ..engine.transformations import Linear, Mapping
 from .document import SSC, SSD, SSM, SSV, Where, parse, q, schema_violations
 
 PARAMETER_SET = "application/x-ssp-parameter-set"

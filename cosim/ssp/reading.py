@@ -17,10 +17,10 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from .. import scratch
-from ..loading import fmi_unit, unit_of
+from ..engine import scratch
+from ..engine.loading import fmi_unit, unit_of
+from ..engine.transformations import Hop, SIUnit
 from ..system import Component, ConfigurationError, Connection, Signal, System
-from ..transformations import Hop, SIUnit
 from . import parameters as bindings
 from .document import SSC, SSD, Problems, Where, parse, q, schema_violations, shown
 

@@ -11,7 +11,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from ..loading import fmu_value
+from ..engine.loading import fmu_value
 from ..system import ConfigurationError
 from .document import SSC, SSD, SSV
 from .reading import ANNOTATION, FMU_TYPE, SETTINGS

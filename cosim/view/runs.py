@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from ..metrics import ROLES
+from ..paper.metrics import ROLES
 from ..system import ConfigurationError
 
 #: what each role is, for messages

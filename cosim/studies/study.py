@@ -8,7 +8,7 @@ others go on. ``study.json`` beside it holds the design and the provenance: the 
 project's and packages' versions, the FMUs' sha256, the seed.
 
 Each worker process has its own FMU instances (and extracts each FMU once, see
-``cosim.scratch``). With Dask, each worker must have the project installed; one thread per
+``cosim.engine.scratch``). With Dask, each worker must have the project installed; one thread per
 worker process, since a pythonfmu FMU runs in its process's interpreter.
 """
 import csv
@@ -27,10 +27,11 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from . import metrics, project_fmus, scenario
-from .master import Master, StepFailure
-from .runner import sha256, versions
-from .system import ConfigurationError
+from .. import scenario
+from ..engine.master import Master, StepFailure
+from ..paper import metrics, project_fmus
+from ..paper.runner import sha256, versions
+from ..system import ConfigurationError
 
 #: the metrics every run records (metrics.table_1), in the journal's column order
 METRICS = ("x_f", "x_f_error", "theta_max_deg", "theta_res_deg", "F_a_max", "energy", "settling_time")

@@ -7,10 +7,11 @@ import platform
 import sys
 from pathlib import Path
 
-from . import metrics, plots, recording
-from .master import Master, StepFailure
-from .recording import CsvRecorder
-from .system import ConfigurationError
+from ..engine import recording
+from ..engine.master import Master, StepFailure
+from ..engine.recording import CsvRecorder
+from ..system import ConfigurationError
+from . import metrics, plots
 
 
 class RunFailed(RuntimeError):
@@ -62,7 +63,7 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     ``lenient`` loads FMUs whose model description fmpy's validation rejects; ``warn(text)``
     receives what the system's file and --lenient accepted with a remark, before the run.
 
-    ``real_time`` is False, True (default pacing) or a ``cosim.realtime.RealTime``. Every check
+    ``real_time`` is False, True (default pacing) or a ``cosim.engine.realtime.RealTime``. Every check
     happens before the folder is touched, so a system that cannot run leaves nothing behind.
     Raises ``system.ConfigurationError`` for a system that cannot run and ``RunFailed`` when an
     FMU fails during the run (results.csv is then kept).

@@ -10,8 +10,8 @@ import zipfile
 
 from fmu_framework.units import UNITS
 
-#: the order of the SI base units in a BaseUnit element and in cosim.loading.Port.dimension
-BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+from ..engine.transformations import BASE
+
 _FORMER_SIBLINGS = ("ModelExchange", "CoSimulation", "ScheduledExecution")  # what precedes UnitDefinitions
 
 

@@ -9,8 +9,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..system import ConfigurationError  # noqa: E402
 from .study import Run, Study  # noqa: E402
-from .system import ConfigurationError  # noqa: E402
 
 #: the metrics the figures show, with their axis labels
 SHOWN = {"theta_max_deg": "max |theta| [deg]", "theta_res_deg": "residual swing [deg]",

@@ -8,7 +8,7 @@ through ctypes, with their value-reference and value arrays allocated once; the 
 fmpy for everything else (loading, instantiation, setup, start values, termination, freeing).
 
 Values in the master's table are Python values of the variable's type: a float in our units
-for a Real (each port, ``cosim.loading.Port``, converts between ours and the FMU's), an int for
+for a Real (each port, ``cosim.engine.loading.Port``, converts between ours and the FMU's), an int for
 an Integer or an Enumeration, a bool for a Boolean, a str for a String.
 """
 from ctypes import (CFUNCTYPE, POINTER, byref, c_bool, c_char_p, c_double, c_int, c_int32, c_int64, c_size_t,
@@ -59,7 +59,7 @@ class _Group:
     """The ports of one FMI type that one call sets or gets: references and values allocated once.
 
     ``ports`` are (key, Port) or, for inputs, (key, Port, transform): ``transform`` (or None) is
-    what the connection does to the value on its way (``cosim.transformations.compose``)."""
+    what the connection does to the value on its way (``cosim.engine.transformations.compose``)."""
 
     def __init__(self, dll, kind, ports, direction, version):
         name, value_type = KINDS[version][kind]

@@ -14,10 +14,9 @@ from dataclasses import dataclass, field
 import fmpy
 from fmpy import read_model_description
 
+from ..system import ConfigurationError, parse_xml
 from . import scratch
-from .system import ConfigurationError, parse_xml
-from .transformations import SIUnit
-from .units import BASE
+from .transformations import BASE, SIUnit
 
 #: the FMI 2.0 types a port can have
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
@@ -74,7 +73,7 @@ class Unit:
     warnings: list = field(default_factory=list)  # what was accepted with a remark (--lenient)
     inputs: list = field(default_factory=list)    # [(port, "component.output" or signal)] set at every point
     outputs: list = field(default_factory=list)   # [(name, port)] of every type, read at every point
-    exchange: object = None  # the per-step calls (cosim.exchange.Exchange), bound at instantiation
+    exchange: object = None  # the per-step calls (cosim.engine.exchange.Exchange), bound at instantiation
 
     @property
     def feedthrough(self):

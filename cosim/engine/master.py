@@ -29,11 +29,11 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Slave
 
+from ..system import ConfigurationError
 from . import scratch
 from .exchange import DISCARD, KINDS, CallFailed, Exchange
 from .loading import fmu_value, load, output_every
 from .realtime import Late, Pacer, RealTime
-from .system import ConfigurationError
 from .wiring import transform_of, wire
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -68,10 +68,10 @@ class Master:
         "gauss-seidel" (default) or "jacobi".
     base_dir : path
         Folder that relative signal files are found in.
-    real_time : bool or cosim.realtime.RealTime
+    real_time : bool or cosim.engine.realtime.RealTime
         Pace each communication point to the wall clock and record its lateness, for a
         hardware-in-the-loop component: True for the default pacing, or a ``RealTime`` with its
-        options (what an overrun does, priority, core, locked memory; see cosim/realtime.py).
+        options (what an overrun does, priority, core, locked memory; see cosim/engine/realtime.py).
     lenient : bool
         Load FMUs whose model description fmpy's validation rejects, with a warning
         (``self.warnings``).
@@ -307,7 +307,7 @@ class Master:
                 signal.signal(signal.SIGINT, previous_handler)
 
     def overruns(self):
-        """The real-time figures of the last run (``cosim.realtime.Pacer.figures``), or None."""
+        """The real-time figures of the last run (``cosim.engine.realtime.Pacer.figures``), or None."""
         return self.pacer.figures() if self.pacer is not None else None
 
     def _write(self, unit, values, k, t, call=None):

@@ -19,10 +19,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
-from . import scenario  # noqa: E402
+from .. import scenario  # noqa: E402
+from ..system import ConfigurationError  # noqa: E402
 from .montecarlo import nominal  # noqa: E402
 from .study import METRICS, Run, Study, evaluate_with_trajectory  # noqa: E402
-from .system import ConfigurationError  # noqa: E402
 
 OBJECTIVE = "settling_time"
 RANGE = math.log(10.0)  # the search stays within a factor of 10 of the start values

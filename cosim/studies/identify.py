@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .master import Master, StepFailure
-from .system import Component, ConfigurationError, Signal, System, parse_value
+from ..engine.master import Master, StepFailure
+from ..system import Component, ConfigurationError, Signal, System, parse_value
 
 #: our names of the recording's columns, and the names looked for when --columns does not say
 COLUMNS = {"time": ("time", "t"), "F_a": ("controller.F_a", "plant.F_a", "F_a"), "x": ("plant.x", "x"),
@@ -172,7 +172,7 @@ class Problem:
     plant: str                  # the plant FMU's path
     names: list                 # the fitted parameters, "plant.F_r0"
     fixed: dict                 # parameter -> value, "plant.M": 6.5
-    mapping: object = None      # a cosim.mapping.Mapping for a plant of other names
+    mapping: object = None      # a cosim.swap.Mapping for a plant of other names
     step: float = 0.005         # [s]
     work: Path = None           # where the replayed force is written
     start: dict = field(default_factory=dict)
@@ -418,32 +418,6 @@ def summary(result):
         lines.append(f"RMS of {name} - recorded: {measured['before']:.3g} {measured['unit']} with the start "
                      f"values, {measured['after']:.3g} {measured['unit']} identified")
     return "\n".join(lines)
-
-
-def assignments(path, where=None):
-    """The "component.parameter=value" texts of an identified.json, as --set takes them
-    (``where`` names the option or the scenario entry in messages)."""
-    path = Path(path)
-    where = where or f"--set-file {path}"
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise ConfigurationError([f"{where}: {error.strerror or error}"]) from None
-    except json.JSONDecodeError as error:
-        raise ConfigurationError([f"{where}: not JSON ({error})"]) from None
-    parameters = document.get("parameters") if isinstance(document, dict) else None
-    if not isinstance(parameters, dict) or not parameters:
-        raise ConfigurationError([f"{where}: no 'parameters' object of name: value; it is written by "
-                                  "crane-cosim identify"])
-    if document.get("converged") is False:
-        raise ConfigurationError([f"{where}: its fit did not converge ({document.get('message', '')}); "
-                                  "identify again before using its values"])
-    texts = []
-    for name, value in parameters.items():
-        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-            raise ConfigurationError([f"{where}: {name} = {value!r}; a parameter's value is a finite number"])
-        texts.append(f"{name}={value!r}")
-    return texts
 
 
 def parse_assignment(text, option):

@@ -17,10 +17,11 @@ import numpy as np  # noqa: E402
 from fmpy import read_model_description  # noqa: E402
 from scipy.stats import qmc  # noqa: E402
 
-from . import project_fmus, scenario  # noqa: E402
+from .. import scenario  # noqa: E402
+from ..paper import project_fmus
+from ..system import ConfigurationError  # noqa: E402
 from .study import Run, Study  # noqa: E402
 from .sweep import SHOWN  # noqa: E402
-from .system import ConfigurationError  # noqa: E402
 
 SUMMARISED = ("theta_max_deg", "theta_res_deg", "x_f_error", "settling_time", "energy", "F_a_max")
 

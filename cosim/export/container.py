@@ -38,8 +38,8 @@ from fmpy import read_model_description
 
 from fmu_framework import packing
 
-from . import project_fmus
-from .system import ConfigurationError
+from ..paper import project_fmus
+from ..system import ConfigurationError
 from .units import complete as complete_units
 
 #: crane.signals functions that travel as an FMU of fmu_blocks/: function -> (model, output)
@@ -166,7 +166,7 @@ class _Plan:
 
 
 def plan(master, fmi="2"):
-    """What the container holds for the system of ``master`` (a checked ``cosim.master.Master``),
+    """What the container holds for the system of ``master`` (a checked ``cosim.engine.master.Master``),
     with the blocks of fmu_blocks/ as FMUs of FMI version ``fmi``.
 
     Values travel between the FMUs in our SI terms: an output whose FMU speaks other units is
@@ -283,7 +283,7 @@ def export(master, path, algorithm="gauss-seidel", force=False, log=print, fmi="
 
     Parameters
     ----------
-    master : cosim.master.Master
+    master : cosim.engine.master.Master
         The checked system (its connections, units and signals).
     path : path
         OUT.fmu; an existing file is replaced only with ``force``.

@@ -14,9 +14,9 @@ a Boolean, a String); its value is checked against them before the first step.
 """
 from dataclasses import dataclass, field
 
+from ..system import ConfigurationError, Connection
 from . import signals as signal_sources
 from .loading import check_value, closest, enumeration_items
-from .system import ConfigurationError, Connection
 from .transformations import Linear, SIUnit, compose
 from .transformations import problem as problem_of
 

@@ -10,7 +10,7 @@ import importlib
 import math
 from pathlib import Path
 
-from .system import ConfigurationError
+from ..system import ConfigurationError
 
 KINDS = ("constant", "csv", "function")
 #: the value type of a signal, by the FMI type of the inputs it drives

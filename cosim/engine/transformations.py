@@ -42,6 +42,10 @@ class Mapping:
         return f"{self.kind}({', '.join(f'{s} -> {t}' for s, t in self.entries)})"
 
 
+#: the order of the SI base units in a BaseUnit element and in cosim.engine.loading.Port.dimension
+BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
 @dataclass(frozen=True)
 class SIUnit:
     """An SSP or FMI unit as SI = factor * value + offset; ``dimension`` its SI exponents."""
