@@ -23,6 +23,7 @@ class TimeSignal(model.Model):
     FUNCTION = None
     OUTPUT = ""
     ARGUMENTS = ()
+    SNAPSHOT = ("time",)  # the FMU state beside the variables: the current communication point
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

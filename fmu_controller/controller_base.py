@@ -37,6 +37,9 @@ def shared_variables():
 class Controller(model.Model):
     """Base of the crane controllers; ``resultant_force(e_x, theta, x_dot, theta_dot)`` is the law."""
 
+    #: the FMU state beside the variables: the rate estimator's samples and its last rates
+    SNAPSHOT = ("sample", "age", "previous", "rates")
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.start()

@@ -8,6 +8,8 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from . import model
+
 _PYTHONFMU_CLASS = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "Enumeration": Integer, "String": String}
 
 
@@ -15,6 +17,7 @@ class Fmi2Slave(fmi2slave.Fmi2Slave):
     """pythonfmu's slave for a ``model.Model`` subclass placed before it."""
 
     FMI = "fmi2"
+    SLAVE_SNAPSHOT = ()  # the slave keeps nothing of the FMU state beside the model
     #: the FMI 2.0 type through which each kind of variable is read and written
     FMI_TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "Enumeration": "Integer",
                  "String": "String"}
@@ -51,6 +54,8 @@ class Fmi2Slave(fmi2slave.Fmi2Slave):
         return self._read(vrs, "Boolean", bool)
 
     def get_string(self, vrs):
+        if model.is_state_reference(vrs):  # the status layer's fmi2GetFMUstate
+            return [self.offered_state("fmi2GetFMUstate")]
         return self._read(vrs, "String", str)
 
     def set_real(self, vrs, values):
@@ -63,5 +68,7 @@ class Fmi2Slave(fmi2slave.Fmi2Slave):
         self._write(vrs, values, "Boolean", bool)
 
     def set_string(self, vrs, values):
+        if model.is_state_reference(vrs):  # the status layer's fmi2SetFMUstate
+            return self.taken_state("fmi2SetFMUstate", values[0])
         self._write(vrs, values, "String", str)
 

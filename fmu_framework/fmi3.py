@@ -21,6 +21,8 @@ from pythonfmu3.enums import Fmi3Status
 from pythonfmu3.fmi3slave import Fmi3SlaveBase, Fmi3StepResult
 from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
 
+from . import model
+
 #: value references of the layer's messages to the model (the largest a uint32 can hold)
 START_TIME_REFERENCE = 4294967295
 MODE_REFERENCE = 4294967294
@@ -41,6 +43,8 @@ class Fmi3Slave(Fmi3SlaveBase):
     #: the FMI 3.0 type through which each kind of variable is read and written
     FMI_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Enumeration": "Int64",
                  "String": "String"}
+
+    SLAVE_SNAPSHOT = ("time",)  # the FMU state of the slave beside the model's: the independent variable
 
     def __init__(self, **kwargs):
         self.time = 0.0  # [s] the independent variable: the current communication point, or the solver's time
@@ -120,9 +124,13 @@ class Fmi3Slave(Fmi3SlaveBase):
         self._write(vrs, values, "Boolean", bool)
 
     def get_string(self, vrs):
+        if model.is_state_reference(vrs):  # the status layer's fmi3GetFMUState
+            return [self.offered_state("fmi3GetFMUState")]
         return self._read(vrs, "String", str)
 
     def set_string(self, vrs, values):
+        if model.is_state_reference(vrs):  # the status layer's fmi3SetFMUState
+            return self.taken_state("fmi3SetFMUState", values[0])
         self._write(vrs, values, "String", str)
 
     # pythonfmu3 has them, the modelDescription declares no UInt64 variable

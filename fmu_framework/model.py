@@ -12,9 +12,23 @@ is answered with Discard. The order of the calls themselves is checked by the st
 
 The model classes subclass this one alone and know no FMI version. The FMU's class is a model
 class joined with one version's slave, ``fmi2.Fmi2Slave`` or ``fmi3.Fmi3Slave``, which supply
-the version's names (``FMI``, ``FMI_TYPES``), ``register``, ``log_status`` and the calls that
+the version's names (``FMI``, ``FMI_TYPES``, ``SLAVE_SNAPSHOT``: what the slave adds to the FMU
+state), ``register``, ``log_status`` and the calls that
 pythonfmu or pythonfmu3 makes.
 """
+
+import json
+
+#: the value reference through which the status layer reads and writes a model's FMU state (a
+#: String: ``Model.snapshot``'s text); no modelDescription declares it, and the layers refuse an
+#: importer that uses it
+STATE_REFERENCE = 4294967280
+
+
+def is_state_reference(references):
+    """Whether a call's value references are STATE_REFERENCE alone (pythonfmu hands a uint32
+    value reference over as a C int, so it arrives negative)."""
+    return len(references) == 1 and references[0] % 2**32 == STATE_REFERENCE
 
 #: modes of the FMI state machines in which each variability may be set (FMI 2.0.4 table 3,
 #: FMI 3.0 section 2.3.3): "step" is co-simulation's step mode, "event" and "continuous" model
@@ -40,6 +54,11 @@ class Model:
 
     VARIABLES = ()
     STATES = ()        # names of the continuous states, in order, for model exchange
+    #: what besides the variables and the mode determines the model's future (FMU state): the
+    #: names of its attributes (numbers, strings, None and tuples of them); None for a model
+    #: whose state cannot be saved, which says why in NO_SNAPSHOT
+    SNAPSHOT = ()
+    NO_SNAPSHOT = ""
     STEP_SIZE = 0.005  # the paper's control period [s], the DefaultExperiment's step
     STOP_TIME = 20.0   # the paper's run length [s]
 
@@ -85,6 +104,49 @@ class Model:
     def event_update(self):
         """At an event of model exchange: apply what waits for one; True if the states jumped."""
         return False
+
+    # --- the FMU state ------------------------------------------------------------------------
+    def snapshot(self):
+        """The model's FMU state as JSON text: every variable's value, the ``SNAPSHOT``
+        attributes, the mode and whether the outputs are to be computed. Floats are written as
+        repr, so a restored model continues bit for bit."""
+        if self.SNAPSHOT is None:
+            raise Refused(self.NO_SNAPSHOT)
+        return json.dumps({"model": type(self).__name__, "mode": self.mode, "stale": self._stale,
+                           "variables": {v.name: getattr(self, v.name) for v in self.VARIABLES},
+                           "attributes": {name: _encoded(getattr(self, name))
+                                          for name in (*self.SNAPSHOT, *self.SLAVE_SNAPSHOT)}},
+                          separators=(",", ":"))
+
+    def restore(self, text):
+        """Take the FMU state of ``snapshot``'s text (the status layer has checked that it is this
+        model's, unchanged)."""
+        if self.SNAPSHOT is None:
+            raise Refused(self.NO_SNAPSHOT)
+        state = json.loads(text)
+        if state["model"] != type(self).__name__:
+            raise Refused(f"the FMU state is {state['model']}'s, not {type(self).__name__}'s")
+        for variable in self.VARIABLES:
+            setattr(self, variable.name, state["variables"][variable.name])
+        for name in (*self.SNAPSHOT, *self.SLAVE_SNAPSHOT):
+            setattr(self, name, _decoded(state["attributes"][name]))
+        self.mode, self._stale = state["mode"], state["stale"]
+
+    def offered_state(self, function):
+        """``snapshot`` for the status layer's ``function`` (fmi2GetFMUstate ...); "" and a
+        refusal where the model cannot save its state."""
+        try:
+            return self.snapshot()
+        except Refused as refusal:
+            self.refuse(f"{function}: {refusal}")
+            return ""
+
+    def taken_state(self, function, text):
+        """``restore`` for the status layer's ``function``, a refusal logged where it cannot."""
+        try:
+            self.restore(text)
+        except Refused as refusal:
+            self.refuse(f"{function}: {refusal}")
 
     # --- the FMI side -------------------------------------------------------------------------
     def refuse(self, message):
@@ -220,6 +282,19 @@ class Model:
 
     def _store(self, variable, value):
         setattr(self, variable.name, variable.items[value - 1] if variable.kind == "Enumeration" else value)
+
+
+def _encoded(value):
+    """A ``SNAPSHOT`` attribute as JSON keeps it: a tuple as {"tuple": [...]}."""
+    if isinstance(value, tuple):
+        return {"tuple": [_encoded(item) for item in value]}
+    return value
+
+
+def _decoded(value):
+    if isinstance(value, dict):
+        return tuple(_decoded(item) for item in value["tuple"])
+    return value
 
 
 _JOINED = {}

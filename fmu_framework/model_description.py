@@ -42,7 +42,10 @@ def model_description(model_class, guid_seed, version, needs_execution_tool=True
     instance.guid = uuid.uuid5(uuid.NAMESPACE_URL, f"gantry-crane-fmus/{model_class.__name__}/{guid_seed}")
     instance.version = version
     root = instance.to_xml()
-    root.find("CoSimulation").set("needsExecutionTool", "true" if needs_execution_tool else "false")
+    cosimulation = root.find("CoSimulation")
+    cosimulation.set("needsExecutionTool", "true" if needs_execution_tool else "false")
+    for flag in ("canGetAndSetFMUstate", "canSerializeFMUstate"):
+        cosimulation.set(flag, "false" if model_class.SNAPSHOT is None else "true")
     declared = {variable.name: variable for variable in model_class.VARIABLES}
     scalars = root.find("ModelVariables").findall("ScalarVariable")
     index = {scalar.get("name"): position + 1 for position, scalar in enumerate(scalars)}

@@ -22,8 +22,7 @@ LOG_CATEGORIES = (("logStatusWarning", "Log messages with fmi3Warning status."),
                   ("logStatusError", "Log messages with fmi3Error status."),
                   ("logStatusFatal", "Log messages with fmi3Fatal status."),
                   ("logAll", "Log all messages."))
-_NO_STATE = {"canGetAndSetFMUState": "false", "canSerializeFMUState": "false",
-             "providesDirectionalDerivatives": "false", "providesAdjointDerivatives": "false"}
+_NO_DERIVATIVES = {"providesDirectionalDerivatives": "false", "providesAdjointDerivatives": "false"}
 
 
 def _number(value):
@@ -54,12 +53,14 @@ def model_description(model_class, guid_seed, version, generation_tool, needs_ex
                       description=getattr(model_class, "description", None) or model_class.__doc__ or name,
                       instantiationToken=f"{{{token}}}", generationTool=generation_tool, version=version,
                       variableNamingConvention="flat")
-    tool = {"needsExecutionTool": "true" if needs_execution_tool else "false"}
+    state = "false" if model_class.SNAPSHOT is None else "true"
+    tool = {"needsExecutionTool": "true" if needs_execution_tool else "false", "canGetAndSetFMUState": state,
+            "canSerializeFMUState": state}
     if model_class.STATES:
         ET.SubElement(root, "ModelExchange", modelIdentifier=name, **tool, needsCompletedIntegratorStep="false",
-                      **_NO_STATE)
+                      **_NO_DERIVATIVES)
     ET.SubElement(root, "CoSimulation", modelIdentifier=name, **tool, canHandleVariableCommunicationStepSize="true",
-                  hasEventMode="false", **_NO_STATE)
+                  hasEventMode="false", **_NO_DERIVATIVES)
 
     variables = model_class.VARIABLES
     reference = {variable.name: number for number, variable in enumerate(variables, start=1)}

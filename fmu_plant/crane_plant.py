@@ -40,6 +40,9 @@ class CranePlant(model.Model):
     )
 
     STATES = contract.MEASUREMENT_NAMES  # x, x_dot, theta, theta_dot of (5), (6)
+    #: the FMU state beside the variables: the four states, and the disturbance already applied
+    #: (the sub-steps keep no step size from one communication step to the next)
+    SNAPSHOT = ("state", "theta_dist_applied")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -32,6 +32,10 @@ class CraneTestbed(model.Model):
                  0, "", kind="Integer"),
     )
 
+    SNAPSHOT = None  # canGetAndSetFMUstate="false"
+    NO_SNAPSHOT = ("the testbed bridge drives a real crane, which cannot be rewound to an earlier state (the FMU "
+                   "declares canGetAndSetFMUstate=\"false\")")
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.link = None

@@ -134,8 +134,6 @@ def test_the_status_functions(plant):
 
 
 @pytest.mark.parametrize("function, args, declared", [
-    ("getFMUstate", (), 'canGetAndSetFMUstate="false"'),
-    ("setFMUstate", (None,), 'canGetAndSetFMUstate="false"'),
     ("getDirectionalDerivative", ([5], [0], [1.0]), 'providesDirectionalDerivative="false"'),
     ("setRealInputDerivatives", ([0], [1], [1.0]), 'canInterpolateInputs="false"'),
     ("getRealOutputDerivatives", ([5], [1]), 'maxOutputDerivativeOrder="0"'),

@@ -324,3 +324,156 @@ char *copyString(const char *text) {
     if (copy) strcpy(copy, text);
     return copy;
 }
+
+/* --- FMU state --- */
+
+/* The serialized form: a header of HEADER_BYTES, the model's text, and a CRC-32 of all before it.
+   Numbers are little-endian whatever the machine, so a state moves between machines. */
+#define FORMAT_MAGIC "GCFMUSTA"
+#define FORMAT_VERSION 1u
+#define HEADER_BYTES (8 + 4 + 4 + 64 + 64 + 4 * SNAPSHOT_NUMBERS + 8 * SNAPSHOT_NUMBERS + 8)
+
+Snapshot *snapshotNew(int fmi, const char *token, const int integers[], const double reals[], const char *text) {
+    Snapshot *snapshot = (Snapshot *)calloc(1, sizeof(Snapshot));
+    if (!snapshot) return NULL;
+    snapshot->size = strlen(text);
+    if (!(snapshot->text = copyString(text))) {
+        free(snapshot);
+        return NULL;
+    }
+    snapshot->magic = SNAPSHOT_MAGIC;
+    snapshot->fmi = fmi;
+    snprintf(snapshot->model, sizeof(snapshot->model), "%s", modelIdentifier);
+    snprintf(snapshot->token, sizeof(snapshot->token), "%s", token);
+    memcpy(snapshot->integers, integers, sizeof(snapshot->integers));
+    memcpy(snapshot->reals, reals, sizeof(snapshot->reals));
+    return snapshot;
+}
+
+const char *snapshotProblem(const void *pointer, int fmi, const char *token) {
+    static char problem[256];
+    const Snapshot *snapshot = (const Snapshot *)pointer;
+    if (!snapshot) return "the FMU state is NULL";
+    if (snapshot->magic != SNAPSHOT_MAGIC) return "this is no live FMU state of this project's FMUs (freed, or never one)";
+    if (snapshot->fmi != fmi || strcmp(snapshot->model, modelIdentifier) != 0 || strcmp(snapshot->token, token) != 0) {
+        snprintf(problem, sizeof(problem), "the FMU state is of %s (FMI %d.0, %s), not of this %s (FMI %d.0, %s)",
+                 snapshot->model, snapshot->fmi, snapshot->token, modelIdentifier, fmi, token);
+        return problem;
+    }
+    return NULL;
+}
+
+void snapshotFree(Snapshot *snapshot) {
+    if (!snapshot) return;
+    snapshot->magic = 0;
+    free(snapshot->text);
+    free(snapshot);
+}
+
+static unsigned long crc32Of(const unsigned char *bytes, size_t size) {
+    unsigned long crc = 0xFFFFFFFFul;
+    for (size_t i = 0; i < size; i++) {
+        crc ^= bytes[i];
+        for (int bit = 0; bit < 8; bit++) crc = (crc >> 1) ^ (0xEDB88320ul & (0ul - (crc & 1ul)));
+    }
+    return crc ^ 0xFFFFFFFFul;
+}
+
+static void put(unsigned char **p, unsigned long long value, int bytes) {
+    for (int i = 0; i < bytes; i++) *(*p)++ = (unsigned char)(value >> (8 * i));
+}
+
+static unsigned long long get(const unsigned char **p, int bytes) {
+    unsigned long long value = 0;
+    for (int i = 0; i < bytes; i++) value |= (unsigned long long)*(*p)++ << (8 * i);
+    return value;
+}
+
+static unsigned long long bitsOf(double value) {
+    unsigned long long bits;
+    memcpy(&bits, &value, sizeof(bits));
+    return bits;
+}
+
+size_t snapshotSerializedSize(const Snapshot *snapshot) { return HEADER_BYTES + snapshot->size + 4; }
+
+void snapshotSerialize(const Snapshot *snapshot, unsigned char *bytes) {
+    unsigned char *p = bytes;
+    memcpy(p, FORMAT_MAGIC, 8);
+    p += 8;
+    put(&p, FORMAT_VERSION, 4);
+    put(&p, (unsigned)snapshot->fmi, 4);
+    memset(p, 0, 128);
+    memcpy(p, snapshot->model, strlen(snapshot->model));
+    memcpy(p + 64, snapshot->token, strlen(snapshot->token));
+    p += 128;
+    for (int i = 0; i < SNAPSHOT_NUMBERS; i++) put(&p, (unsigned)snapshot->integers[i], 4);
+    for (int i = 0; i < SNAPSHOT_NUMBERS; i++) put(&p, bitsOf(snapshot->reals[i]), 8);
+    put(&p, snapshot->size, 8);
+    memcpy(p, snapshot->text, snapshot->size);
+    p += snapshot->size;
+    put(&p, crc32Of(bytes, (size_t)(p - bytes)), 4);
+}
+
+const char *snapshotDeserialize(const unsigned char *bytes, size_t size, int fmi, const char *token,
+                                Snapshot **snapshot) {
+    static char problem[512];
+    if (size < 8 || memcmp(bytes, FORMAT_MAGIC, 8) != 0)
+        return "these bytes are no serialized FMU state of this project's FMUs (they do not begin with "
+               "\"" FORMAT_MAGIC "\")";
+    if (size < HEADER_BYTES + 4) {
+        snprintf(problem, sizeof(problem), "the serialized FMU state is cut short: %zu bytes, fewer than its header",
+                 size);
+        return problem;
+    }
+    const unsigned char *p = bytes + 8;
+    unsigned long long version = get(&p, 4), from = get(&p, 4);
+    if (version != FORMAT_VERSION) {
+        snprintf(problem, sizeof(problem), "the serialized FMU state has format version %llu; this FMU reads version %u",
+                 version, FORMAT_VERSION);
+        return problem;
+    }
+    char model[65] = "", theirs[65] = "";
+    memcpy(model, p, 64);
+    memcpy(theirs, p + 64, 64);
+    p += 128;
+    int integers[SNAPSHOT_NUMBERS];
+    double reals[SNAPSHOT_NUMBERS];
+    for (int i = 0; i < SNAPSHOT_NUMBERS; i++) integers[i] = (int)(unsigned)get(&p, 4);
+    for (int i = 0; i < SNAPSHOT_NUMBERS; i++) {
+        unsigned long long bits = get(&p, 8);
+        memcpy(&reals[i], &bits, sizeof(reals[i]));
+    }
+    unsigned long long length = get(&p, 8);
+    if (length > size - HEADER_BYTES - 4 || HEADER_BYTES + length + 4 != size) {
+        snprintf(problem, sizeof(problem), "the serialized FMU state is cut short or too long: %zu bytes, where its "
+                 "header says %llu", size, (unsigned long long)HEADER_BYTES + length + 4);
+        return problem;
+    }
+    const unsigned char *end = bytes + HEADER_BYTES + length;
+    if (crc32Of(bytes, HEADER_BYTES + (size_t)length) != get(&end, 4))
+        return "the serialized FMU state is corrupted: its checksum (CRC-32) does not match its bytes";
+    if (from != (unsigned long long)fmi) {
+        snprintf(problem, sizeof(problem), "the serialized FMU state is of an FMI %llu.0 FMU (%s); this is the FMI %d.0 "
+                 "%s", from, model, fmi, modelIdentifier);
+        return problem;
+    }
+    if (strcmp(model, modelIdentifier) != 0) {
+        snprintf(problem, sizeof(problem), "the serialized FMU state is of %s, not of %s", model, modelIdentifier);
+        return problem;
+    }
+    if (strcmp(theirs, token) != 0) {
+        snprintf(problem, sizeof(problem), "the serialized FMU state is of another build of %s (%s, this one is %s)",
+                 model, theirs, token);
+        return problem;
+    }
+    char *text = (char *)malloc((size_t)length + 1);
+    if (!text) return "no memory for the FMU state";
+    memcpy(text, bytes + HEADER_BYTES, (size_t)length);
+    text[length] = '\0';
+    Snapshot *made = snapshotNew(fmi, token, integers, reals, text);
+    free(text);
+    if (!made) return "no memory for the FMU state";
+    *snapshot = made;
+    return NULL;
+}

@@ -12,7 +12,7 @@
  * Call sequences: each function has the mask of the states (FMI 2.0.4, section 4.2.4) in which
  * it may be called, as the Reference FMUs check them. A call outside its mask, a NULL array, a
  * step that does not start where the last one ended, a GUID of another build, or a function this
- * FMU declares it lacks (FMU state, derivatives, asynchronous steps) is answered with fmi2Error
+ * FMU declares it lacks (derivatives, asynchronous steps) is answered with fmi2Error
  * and a log line, and changes nothing. After fmi2Fatal only fmi2FreeInstance is forwarded.
  *
  * Values: the Python side refuses a value by logging a message with status fmi2Error and
@@ -355,6 +355,9 @@ fmi2Status fmi2Reset(fmi2Component c) {
         BEGIN(name, mask)                                                                                  \
         if (nvr > 0 && (!vr || !value))                                                                    \
             return refuse(l, "fmi2" #name, "%s is NULL with nvr = %zu", !vr ? "vr" : "value", nvr);        \
+        for (size_t i = 0; i < nvr; i++)                                                                   \
+            if (vr[i] == STATE_REFERENCE)                                                                  \
+                return refuse(l, "fmi2" #name, "vr[%zu] = %u is no variable of this FMU", i, vr[i]);       \
         return settle(l, "fmi2" #name, api.name(l->inner, vr, nvr, value));                                 \
     }
 
@@ -401,6 +404,95 @@ STATUS(GetIntegerStatus, fmi2Integer, NONE, 0)
 STATUS(GetBooleanStatus, fmi2Boolean, fmi2Terminated, fmi2False)
 STATUS(GetStringStatus, fmi2String, NONE, "")
 
+/* The FMU state (FMI 2.0.4, 2.1.8): the model's state, read and written as the text of
+   STATE_REFERENCE (Model.snapshot), with this layer's own state, start time and time in a
+   Snapshot (layer_common.c), which is also what is serialized. A model that cannot save its state
+   (the testbed bridge) refuses and says why. */
+#define STATE_CALLS (INSTANTIATED | INITIALIZATION | STEP_COMPLETE | STEP_FAILED | TERMINATED)
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN(GetFMUstate, STATE_CALLS)
+    if (!FMUstate) return refuse(l, "fmi2GetFMUstate", "FMUstate is NULL");
+    if (*FMUstate && snapshotProblem(*FMUstate, 2, guid))
+        return refuse(l, "fmi2GetFMUstate", "*FMUstate is neither NULL nor an FMU state of this FMU to overwrite: %s",
+                      snapshotProblem(*FMUstate, 2, guid));
+    fmi2ValueReference vr = STATE_REFERENCE;
+    fmi2String text = NULL;
+    fmi2Status status = settle(l, "fmi2GetFMUstate", api.GetString(l->inner, &vr, 1, &text));
+    if (status > fmi2Warning) return status;
+    const int integers[SNAPSHOT_NUMBERS] = {l->state};
+    const double reals[SNAPSHOT_NUMBERS] = {l->startTime, l->time};
+    Snapshot *snapshot = snapshotNew(2, guid, integers, reals, text ? text : "");
+    if (!snapshot) return refuse(l, "fmi2GetFMUstate", "no memory for the FMU state");
+    snapshotFree((Snapshot *)*FMUstate);
+    *FMUstate = snapshot;
+    return status;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    BEGIN(SetFMUstate, STATE_CALLS)
+    const char *problem = snapshotProblem(FMUstate, 2, guid);
+    if (problem) return refuse(l, "fmi2SetFMUstate", "%s", problem);
+    const Snapshot *snapshot = (const Snapshot *)FMUstate;
+    fmi2ValueReference vr = STATE_REFERENCE;
+    fmi2String text = snapshot->text;
+    fmi2Status status = settle(l, "fmi2SetFMUstate", api.SetString(l->inner, &vr, 1, &text));
+    if (status <= fmi2Warning) {
+        l->state = snapshot->integers[0];
+        l->startTime = snapshot->reals[0];
+        l->time = snapshot->reals[1];
+    }
+    return status;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN(FreeFMUstate, STATE_CALLS)
+    if (!FMUstate) return refuse(l, "fmi2FreeFMUstate", "FMUstate is NULL");
+    if (!*FMUstate) return fmi2OK;
+    const char *problem = snapshotProblem(*FMUstate, 2, guid);
+    if (problem) return refuse(l, "fmi2FreeFMUstate", "%s", problem);
+    snapshotFree((Snapshot *)*FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    BEGIN(SerializedFMUstateSize, STATE_CALLS)
+    const char *problem = snapshotProblem(FMUstate, 2, guid);
+    if (problem) return refuse(l, "fmi2SerializedFMUstateSize", "%s", problem);
+    if (!size) return refuse(l, "fmi2SerializedFMUstateSize", "size is NULL");
+    *size = snapshotSerializedSize((const Snapshot *)FMUstate);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    BEGIN(SerializeFMUstate, STATE_CALLS)
+    const char *problem = snapshotProblem(FMUstate, 2, guid);
+    if (problem) return refuse(l, "fmi2SerializeFMUstate", "%s", problem);
+    size_t needed = snapshotSerializedSize((const Snapshot *)FMUstate);
+    if (!serializedState || size < needed)
+        return refuse(l, "fmi2SerializeFMUstate", "serializedState %s %zu bytes; the state needs %zu "
+                      "(fmi2SerializedFMUstateSize)", serializedState ? "has" : "is NULL with", size, needed);
+    snapshotSerialize((const Snapshot *)FMUstate, (unsigned char *)serializedState);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    BEGIN(DeSerializeFMUstate, STATE_CALLS)
+    if (!serializedState || !FMUstate)
+        return refuse(l, "fmi2DeSerializeFMUstate", "%s is NULL", serializedState ? "FMUstate" : "serializedState");
+    if (*FMUstate && snapshotProblem(*FMUstate, 2, guid))
+        return refuse(l, "fmi2DeSerializeFMUstate", "*FMUstate is neither NULL nor an FMU state of this FMU to "
+                      "overwrite: %s", snapshotProblem(*FMUstate, 2, guid));
+    Snapshot *snapshot = NULL;
+    const char *problem = snapshotDeserialize((const unsigned char *)serializedState, size, 2, guid, &snapshot);
+    if (problem) return refuse(l, "fmi2DeSerializeFMUstate", "%s", problem);
+    snapshotFree((Snapshot *)*FMUstate);
+    *FMUstate = snapshot;
+    return fmi2OK;
+}
+
 /* What the modelDescription declares absent: refused, whatever pythonfmu would have done. */
 #define ABSENT(name, params, declared)                                    \
     fmi2Status fmi2##name params {                                        \
@@ -411,13 +503,6 @@ STATUS(GetStringStatus, fmi2String, NONE, "")
 /* their arguments are not read */
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wunused-parameter"
-#define NO_STATE "this FMU declares canGetAndSetFMUstate=\"false\""
-ABSENT(GetFMUstate, (fmi2Component c, fmi2FMUstate *state), NO_STATE)
-ABSENT(SetFMUstate, (fmi2Component c, fmi2FMUstate state), NO_STATE)
-ABSENT(FreeFMUstate, (fmi2Component c, fmi2FMUstate *state), NO_STATE)
-ABSENT(SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate state, size_t *size), NO_STATE)
-ABSENT(SerializeFMUstate, (fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size), NO_STATE)
-ABSENT(DeSerializeFMUstate, (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state), NO_STATE)
 ABSENT(GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
                                   const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[],
                                   fmi2Real dvUnknown[]),

@@ -837,6 +837,99 @@ NUMBER(GetNumberOfEventIndicators, nEventIndicators)
 #define SETTER(T) (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, \
                    const T values[], size_t nValues)
 
+/* --- FMU state (FMI 3.0, 2.2.6.4): the model's state, read and written as the text of
+   STATE_REFERENCE (Model.snapshot), with this layer's own in a Snapshot (layer_common.c), which is
+   also what is serialized. A model that cannot save its state (the testbed bridge) refuses and
+   says why. --- */
+
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN(GetFMUState, LIVE, ANY)
+    if (!FMUState) return refuse(l, "fmi3GetFMUState", "FMUState is NULL");
+    if (*FMUState && snapshotProblem(*FMUState, 3, token))
+        return refuse(l, "fmi3GetFMUState", "*FMUState is neither NULL nor an FMU state of this FMU to overwrite: %s",
+                      snapshotProblem(*FMUState, 3, token));
+    fmi3ValueReference vr = STATE_REFERENCE;
+    fmi3String text = NULL;
+    fmi3Status status = settle(l, "fmi3GetFMUState", api.GetString(l->inner, &vr, 1, &text, 1));
+    if (status > fmi3Warning) return status;
+    const int integers[SNAPSHOT_NUMBERS] = {l->state, l->discarded, l->stopTimeDefined};
+    const double reals[SNAPSHOT_NUMBERS] = {l->startTime, l->stopTime, l->time, l->earliest};
+    Snapshot *snapshot = snapshotNew(3, token, integers, reals, text ? text : "");
+    if (!snapshot) return refuse(l, "fmi3GetFMUState", "no memory for the FMU state");
+    snapshotFree((Snapshot *)*FMUState);
+    *FMUState = snapshot;
+    return status;
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
+    BEGIN(SetFMUState, LIVE, ANY)
+    const char *problem = snapshotProblem(FMUState, 3, token);
+    if (problem) return refuse(l, "fmi3SetFMUState", "%s", problem);
+    const Snapshot *snapshot = (const Snapshot *)FMUState;
+    fmi3ValueReference vr = STATE_REFERENCE;
+    fmi3String text = snapshot->text;
+    fmi3Status status = settle(l, "fmi3SetFMUState", api.SetString(l->inner, &vr, 1, &text, 1));
+    if (status <= fmi3Warning) {
+        l->state = snapshot->integers[0];
+        l->discarded = snapshot->integers[1];
+        l->stopTimeDefined = snapshot->integers[2];
+        l->startTime = snapshot->reals[0];
+        l->stopTime = snapshot->reals[1];
+        l->time = snapshot->reals[2];
+        l->earliest = snapshot->reals[3];
+    }
+    return status;
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN(FreeFMUState, LIVE, ANY)
+    if (!FMUState) return refuse(l, "fmi3FreeFMUState", "FMUState is NULL");
+    if (!*FMUState) return fmi3OK;
+    const char *problem = snapshotProblem(*FMUState, 3, token);
+    if (problem) return refuse(l, "fmi3FreeFMUState", "%s", problem);
+    snapshotFree((Snapshot *)*FMUState);
+    *FMUState = NULL;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
+    BEGIN(SerializedFMUStateSize, LIVE, ANY)
+    const char *problem = snapshotProblem(FMUState, 3, token);
+    if (problem) return refuse(l, "fmi3SerializedFMUStateSize", "%s", problem);
+    if (!size) return refuse(l, "fmi3SerializedFMUStateSize", "size is NULL");
+    *size = snapshotSerializedSize((const Snapshot *)FMUState);
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
+                                 size_t size) {
+    BEGIN(SerializeFMUState, LIVE, ANY)
+    const char *problem = snapshotProblem(FMUState, 3, token);
+    if (problem) return refuse(l, "fmi3SerializeFMUState", "%s", problem);
+    size_t needed = snapshotSerializedSize((const Snapshot *)FMUState);
+    if (!serializedState || size < needed)
+        return refuse(l, "fmi3SerializeFMUState", "serializedState %s %zu bytes; the state needs %zu "
+                      "(fmi3SerializedFMUStateSize)", serializedState ? "has" : "is NULL with", size, needed);
+    snapshotSerialize((const Snapshot *)FMUState, (unsigned char *)serializedState);
+    return fmi3OK;
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
+                                   fmi3FMUState *FMUState) {
+    BEGIN(DeserializeFMUState, LIVE, ANY)
+    if (!serializedState || !FMUState)
+        return refuse(l, "fmi3DeserializeFMUState", "%s is NULL", serializedState ? "FMUState" : "serializedState");
+    if (*FMUState && snapshotProblem(*FMUState, 3, token))
+        return refuse(l, "fmi3DeserializeFMUState", "*FMUState is neither NULL nor an FMU state of this FMU to "
+                      "overwrite: %s", snapshotProblem(*FMUState, 3, token));
+    Snapshot *snapshot = NULL;
+    const char *problem = snapshotDeserialize((const unsigned char *)serializedState, size, 3, token, &snapshot);
+    if (problem) return refuse(l, "fmi3DeserializeFMUState", "%s", problem);
+    snapshotFree((Snapshot *)*FMUState);
+    *FMUState = snapshot;
+    return fmi3OK;
+}
+
 /* their arguments are not read */
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wunused-parameter"
@@ -884,16 +977,6 @@ ABSENT(EvaluateDiscreteStates, (fmi3Instance instance), "this FMU has no clocks 
        "providesEvaluateDiscreteStates=\"false\"")
 ABSENT(ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime),
        "this FMU has no Scheduled Execution")
-#define NO_STATE "this FMU declares canGetAndSetFMUState=\"false\""
-ABSENT(GetFMUState, (fmi3Instance instance, fmi3FMUState *FMUState), NO_STATE)
-ABSENT(SetFMUState, (fmi3Instance instance, fmi3FMUState FMUState), NO_STATE)
-ABSENT(FreeFMUState, (fmi3Instance instance, fmi3FMUState *FMUState), NO_STATE)
-#define NO_SERIALIZING "this FMU declares canSerializeFMUState=\"false\""
-ABSENT(SerializedFMUStateSize, (fmi3Instance instance, fmi3FMUState FMUState, size_t *size), NO_SERIALIZING)
-ABSENT(SerializeFMUState, (fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size),
-       NO_SERIALIZING)
-ABSENT(DeserializeFMUState, (fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
-                             fmi3FMUState *FMUState), NO_SERIALIZING)
 ABSENT(GetDirectionalDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                   const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                   size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity),

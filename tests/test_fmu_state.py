@@ -1,0 +1,310 @@
+"""FMU state: every FMU but the testbed bridge saves, restores and serializes its state (FMI 2.0
+and 3.0), through fmpy's API, and a state that does not fit is refused, leaving the instance usable.
+
+The truth is the FMUs' own uninterrupted run: a second half run from a restored state, or from a
+state deserialized in another process, equals it bit for bit."""
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
+
+from fmi_instance import _libc
+
+H = 0.005
+HALF = 2000  # 10 s of 5 ms steps
+STATES = ("x", "x_dot", "theta", "theta_dot")
+PAIR = ("CranePlant", "CraneController")
+
+
+class Unit:
+    """One co-simulation instance of an FMU of either FMI version, driven through fmpy, its log kept."""
+
+    def __init__(self, path, name, unzip=None):
+        self.description = read_model_description(path)
+        self.fmi = self.description.fmiVersion[0]
+        self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
+        self.log = []
+        kind = FMU2Slave if self.fmi == "2" else FMU3Slave
+        token = self.description.guid if self.fmi == "2" else self.description.instantiationToken
+        self.slave = kind(guid=token, unzipDirectory=unzip or extract(path), instanceName=name,
+                          modelIdentifier=self.description.coSimulation.modelIdentifier)
+        if self.fmi == "2":
+            self.callbacks = fmi2CallbackFunctions()
+            self.callbacks.logger = fmi2CallbackLoggerTYPE(
+                lambda env, name, status, category, message: self.log.append(message.decode()))
+            self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+            self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+            self.slave.instantiate(callbacks=self.callbacks)
+        else:
+            self.logger = fmi3LogMessageCallback(
+                lambda env, status, category, message: self.log.append(message.decode()))
+            self.slave.instantiate(logMessage=self.logger)
+
+    def start(self):
+        if self.fmi == "2":
+            self.slave.setupExperiment(startTime=0.0)
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+
+    def get(self, *names):
+        read = self.slave.getReal if self.fmi == "2" else self.slave.getFloat64
+        return list(read([self.vr[n] for n in names]))
+
+    def set(self, **values):
+        write = self.slave.setReal if self.fmi == "2" else self.slave.setFloat64
+        write([self.vr[n] for n in values], list(values.values()))
+
+    def step(self, k):
+        self.slave.doStep(k * H, H)
+
+    def refused(self, function, *args):
+        """The last message of a call that must fail with an error."""
+        with pytest.raises(FMICallException) as failure:
+            getattr(self.slave, function)(*args)
+        assert failure.value.status == 3  # fmi2Error, fmi3Error
+        return self.errors()[-1]
+
+    def errors(self):
+        return self.log
+
+
+@pytest.fixture
+def units(fmus, fmus3):
+    """``units(fmi)``: a fresh CranePlant and CraneController of FMI version ``fmi``, initialized."""
+    made = []
+
+    def make(fmi, models=PAIR):
+        built = fmus if fmi == "2" else fmus3
+        pair = [Unit(built[m], m.lower()) for m in models]
+        for unit in pair:
+            unit.start()
+        made.extend(pair)
+        return pair
+    yield make
+    for unit in made:
+        unit.slave.freeInstance()
+
+
+def run(plant, controller, first, last, algorithm):
+    """Steps ``first`` to ``last`` of E1 (x_d at the controller's 0.6 m start value); the rows of
+    the plant's states and the force at each point."""
+    rows = []
+    for k in range(first, last):
+        y = plant.get(*STATES)
+        if algorithm == "gauss-seidel":
+            controller.set(**dict(zip(STATES, y)))
+            F_a = controller.get("F_a")[0]
+        else:  # Jacobi: the force of the previous point's inputs
+            F_a = controller.get("F_a")[0]
+            controller.set(**dict(zip(STATES, y)))
+        plant.set(F_a=F_a)
+        plant.step(k)
+        controller.step(k)
+        rows.append((*y, F_a))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_restored_state_runs_the_second_half_again_bit_for_bit(units, fmi, algorithm):
+    plant, controller = units(fmi)
+    run(plant, controller, 0, HALF, algorithm)
+    saved = [unit.slave.getFMUState() if fmi == "3" else unit.slave.getFMUstate() for unit in (plant, controller)]
+    first = run(plant, controller, HALF, 2 * HALF, algorithm)
+    for unit, state in zip((plant, controller), saved):
+        (unit.slave.setFMUState if fmi == "3" else unit.slave.setFMUstate)(state)
+    again = run(plant, controller, HALF, 2 * HALF, algorithm)
+    assert np.array_equal(first, again)
+    assert abs(first[-1, 0] - 0.6) < 0.01  # the cart arrived: the second half is a real run
+    for unit, state in zip((plant, controller), saved):
+        (unit.slave.freeFMUState if fmi == "3" else unit.slave.freeFMUstate)(state)
+
+
+CHILD = textwrap.dedent("""
+    import json, sys
+    sys.path.insert(0, sys.argv[1])
+    from test_fmu_state import HALF, Unit, run
+    paths, states, algorithm = json.loads(sys.argv[2]), json.loads(sys.argv[3]), sys.argv[4]
+    pair = [Unit(path, name) for path, name in zip(paths, ("plant", "controller"))]
+    for unit, hexed in zip(pair, states):  # fresh instances, never initialized: the state is all
+        restore = unit.slave.deserializeFMUState if unit.fmi == "3" else unit.slave.deSerializeFMUstate
+        state = restore(bytes.fromhex(hexed))
+        (unit.slave.setFMUState if unit.fmi == "3" else unit.slave.setFMUstate)(state)
+    print(json.dumps(run(*pair, HALF, 2 * HALF, algorithm).tolist()))
+""")
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_a_serialized_state_continues_in_another_process_bit_for_bit(units, fmus, fmus3, fmi):
+    plant, controller = units(fmi)
+    run(plant, controller, 0, HALF, "gauss-seidel")
+    serialized = []
+    for unit in (plant, controller):
+        state = unit.slave.getFMUState() if fmi == "3" else unit.slave.getFMUstate()
+        serialized.append(bytes(unit.slave.serializeFMUState(state) if fmi == "3"
+                                else unit.slave.serializeFMUstate(state)).hex())
+    uninterrupted = run(plant, controller, HALF, 2 * HALF, "gauss-seidel")
+    built = fmus if fmi == "2" else fmus3
+    done = subprocess.run([sys.executable, "-c", CHILD, str(Path(__file__).parent),
+                           json.dumps([str(built[m]) for m in PAIR]), json.dumps(serialized), "gauss-seidel"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert np.array_equal(np.array(json.loads(done.stdout.splitlines()[-1])), uninterrupted)
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_a_master_that_rolls_back_every_step_gives_the_plain_run(units, fmi):
+    """At every point: save both, step, restore both, step again (as a master with step
+    rejection retries a step): the run equals the plain one."""
+    plant, controller = units(fmi)
+    plain = run(plant, controller, 0, 400, "gauss-seidel")
+    plant2, controller2 = units(fmi)
+    get = "getFMUState" if fmi == "3" else "getFMUstate"
+    put = "setFMUState" if fmi == "3" else "setFMUstate"
+    free = "freeFMUState" if fmi == "3" else "freeFMUstate"
+    rows = []
+    for k in range(400):
+        saved = [getattr(unit.slave, get)() for unit in (plant2, controller2)]
+        rejected = run(plant2, controller2, k, k + 1, "gauss-seidel")
+        for unit, state in zip((plant2, controller2), saved):
+            getattr(unit.slave, put)(state)
+            getattr(unit.slave, free)(state)
+        rows.append(run(plant2, controller2, k, k + 1, "gauss-seidel")[0])
+        assert np.array_equal(rejected[0], rows[-1])
+    assert np.array_equal(np.array(rows), plain)
+
+
+def _serialized(unit):
+    fmi3 = unit.fmi == "3"
+    state = unit.slave.getFMUState() if fmi3 else unit.slave.getFMUstate()
+    data = bytes(unit.slave.serializeFMUState(state) if fmi3 else unit.slave.serializeFMUstate(state))
+    (unit.slave.freeFMUState if fmi3 else unit.slave.freeFMUstate)(state)
+    return data
+
+
+def _still_usable(plant, controller):
+    run(plant, controller, 0, 1, "gauss-seidel")
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_states_that_do_not_fit_are_refused_naming_why_and_the_instance_goes_on(units, fmi):
+    plant, controller = units(fmi)
+    deserialize = "deserializeFMUState" if fmi == "3" else "deSerializeFMUstate"
+    put = "setFMUState" if fmi == "3" else "setFMUstate"
+    data = _serialized(plant)
+    message = controller.refused(deserialize, data)
+    assert "the serialized FMU state is of CranePlant, not of CraneController" in message
+    state = plant.slave.getFMUState() if fmi == "3" else plant.slave.getFMUstate()
+    assert "the FMU state is of CranePlant" in controller.refused(put, state)
+    message = plant.refused(deserialize, data[:len(data) // 2])
+    assert f"cut short or too long: {len(data) // 2} bytes, where its header says {len(data)}" in message
+    flipped = bytearray(data)
+    flipped[len(data) // 2] ^= 0x01
+    assert "corrupted: its checksum (CRC-32) does not match" in plant.refused(deserialize, bytes(flipped))
+    assert "no serialized FMU state of this project's FMUs" in plant.refused(deserialize, b"\0" * len(data))
+    _still_usable(plant, controller)
+
+
+def test_a_state_of_the_fmi2_twin_is_refused_by_the_fmi3_one(units):
+    plant2, _ = units("2")
+    plant3, _ = units("3")
+    message = plant3.refused("deserializeFMUState", _serialized(plant2))
+    assert "the serialized FMU state is of an FMI 2.0 FMU (CranePlant); this is the FMI 3.0 CranePlant" in message
+    message = plant2.refused("deSerializeFMUstate", _serialized(plant3))
+    assert "of an FMI 3.0 FMU (CranePlant); this is the FMI 2.0 CranePlant" in message
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_the_testbed_bridge_cannot_save_its_state_and_says_why(fmus, fmus3, fmi):
+    bridge = Unit((fmus if fmi == "2" else fmus3)["CraneTestbed"], "bridge")
+    try:
+        message = bridge.refused("getFMUState" if fmi == "3" else "getFMUstate")
+        assert "cannot be rewound" in message
+    finally:
+        bridge.slave.freeInstance()
+    flags = bridge.description.coSimulation
+    assert (flags.canGetAndSetFMUstate, flags.canSerializeFMUstate) == (False, False)
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_every_other_fmu_declares_its_state(fmus, fmus3, fmi):
+    for name, path in (fmus if fmi == "2" else fmus3).items():
+        if name != "CraneTestbed":
+            flags = read_model_description(path).coSimulation
+            assert (flags.canGetAndSetFMUstate, flags.canSerializeFMUstate) == (True, True), name
+
+
+def test_the_state_reference_is_not_an_importers(units):
+    plant, _ = units("2")
+    assert "is no variable of this FMU" in plant.refused("getString", [4294967280])
+
+
+MEMORY = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, sys.argv[1])
+    from test_fmu_state import Unit
+    def resident():
+        return int(next(l for l in open("/proc/self/status") if l.startswith("VmRSS")).split()[1])
+    plant = Unit(sys.argv[2], "plant")
+    plant.start()
+    get, free = ("getFMUState", "freeFMUState") if plant.fmi == "3" else ("getFMUstate", "freeFMUstate")
+    for cycle in range(10000):
+        getattr(plant.slave, free)(getattr(plant.slave, get)())
+        if cycle == 999:
+            warm = resident()
+    print(warm, resident())
+""")
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_10000_get_and_free_cycles_do_not_grow_memory(fmus, fmus3, fmi):
+    done = subprocess.run([sys.executable, "-c", MEMORY, str(Path(__file__).parent),
+                           str((fmus if fmi == "2" else fmus3)["CranePlant"])], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    warm, end = map(int, done.stdout.split())
+    # a state kept by mistake (its 0.6 KB text, its snapshot) would add 5 MB over the 9000 cycles
+    assert end - warm < 512, (warm, end)
+
+
+def test_model_exchange_saves_and_restores_the_plant_between_solver_steps(fmus3):
+    """CranePlant for model exchange (FMI 3.0): explicit Euler steps of the importer's own, 200 of
+    them after a saved state and again after restoring it, give the same states bit for bit."""
+    import ctypes
+
+    from test_fmi3_fmus import Instance3
+    plant = Instance3(fmus3["CranePlant"], "ModelExchange")
+    fmu = plant.fmu
+    try:
+        fmu.setFloat64([plant.vr["theta0"]], [0.1])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.updateDiscreteStates()
+        fmu.enterContinuousTimeMode()
+        x, dx = (ctypes.c_double * 4)(), (ctypes.c_double * 4)()
+
+        def euler(first, steps):
+            for k in range(first, first + steps):
+                fmu.setTime(k * 1e-3)
+                fmu.getContinuousStates(x, 4)
+                fmu.getContinuousStateDerivatives(dx, 4)
+                fmu.setContinuousStates((ctypes.c_double * 4)(*(a + 1e-3 * b for a, b in zip(x, dx))), 4)
+            fmu.getContinuousStates(x, 4)
+            return list(x)
+
+        euler(0, 100)
+        saved = fmu.getFMUState()
+        first = euler(100, 200)
+        fmu.setFMUState(saved)
+        assert euler(100, 200) == first and first[2] != 0.1
+        fmu.freeFMUState(saved)
+    finally:
+        fmu.freeInstance()
