@@ -308,3 +308,36 @@ def test_model_exchange_saves_and_restores_the_plant_between_solver_steps(fmus3)
         fmu.freeFMUState(saved)
     finally:
         fmu.freeInstance()
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_a_c_host_serializes_both_states_and_a_fresh_c_host_continues_bit_for_bit(fmus, fmus3, c_host, host3, fmi,
+                                                                                  tmp_path):
+    """No Python host: the C importer (FMI 2.0, tests/c_importer/host.c) and the FMI 3.0 C host
+    write both states at 10 s, and a second process of theirs starts from the files."""
+    from conftest import c_host_environment
+    built = fmus if fmi == "2" else fmus3
+    folders = {m: extract(built[m], unzipdir=tmp_path / m) for m in PAIR}
+    md = {m: read_model_description(folders[m]) for m in PAIR}
+    vr = {m: {v.name: v.valueReference for v in md[m].modelVariables} for m in PAIR}
+    tokens = {m: md[m].guid if fmi == "2" else md[m].instantiationToken for m in PAIR}
+    common = [folders["CranePlant"], "CranePlant", tokens["CranePlant"], folders["CraneController"],
+              "CraneController", tokens["CraneController"], *(vr["CranePlant"][n] for n in STATES),
+              *(vr["CraneController"][n] for n in STATES), vr["CraneController"]["F_a"], vr["CranePlant"]["F_a"]]
+    files = [tmp_path / "plant.state", tmp_path / "controller.state"]
+
+    def host(mode):
+        if fmi == "2":
+            arguments = [c_host, "loop", f"--{mode}-state", HALF, *files, 2 * HALF, H, *common]
+        else:
+            arguments = [host3, 2 * HALF, H, *common, vr["CraneController"]["x_d"], 0.6, mode, HALF, *files]
+        done = subprocess.run(list(map(str, arguments)), capture_output=True, text=True, env=c_host_environment())
+        assert done.returncode == 0, done.stderr[-3000:]
+        table = np.loadtxt(done.stdout.splitlines()[1:], delimiter=",")
+        return table[:, 1:] if fmi == "2" else table
+
+    whole = host("save")
+    assert all(path.stat().st_size > 300 for path in files)
+    continued = host("from")
+    assert len(whole) == 2 * HALF + 1 and len(continued) == HALF + 1
+    assert np.array_equal(continued, whole[HALF:])

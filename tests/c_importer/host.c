@@ -12,6 +12,10 @@
  *       FMUs are instantiated in the main thread); --runs N repeats the whole run N times,
  *       unloading both FMU libraries (dlclose) after each and loading them again. At the end it
  *       lists the Python libraries mapped in the process on stderr ("mapped PATH").
+ *       --save-state K PLANT_FILE CONTROLLER_FILE writes both FMUs' serialized states at point K
+ *       (fmi2SerializeFMUstate); --from-state K PLANT_FILE CONTROLLER_FILE starts instead from
+ *       such files at point K, in instances that were never initialized (fmi2DeSerializeFMUstate,
+ *       fmi2SetFMUstate).
  *   host single [--log] STEPS H DIR ID GUID VR...
  *       one FMU on its own (a closed loop packed as one FMU): prints t and the Real VRs.
  *   host cycles N STEPS DIR ID GUID
@@ -100,6 +104,40 @@ static int initialize(Fmu *f, double stop) {
     return f->exit_init(f->c) > fmi2Warning;
 }
 
+/* Writes the serialized FMU state of ``f`` into ``file``; 0 on success. */
+static int save_state(Fmu *f, const char *file) {
+    fmi2GetFMUstateTYPE *get = symbol(f->library, "fmi2GetFMUstate");
+    fmi2SerializedFMUstateSizeTYPE *size_of = symbol(f->library, "fmi2SerializedFMUstateSize");
+    fmi2SerializeFMUstateTYPE *serialize = symbol(f->library, "fmi2SerializeFMUstate");
+    fmi2FreeFMUstateTYPE *release = symbol(f->library, "fmi2FreeFMUstate");
+    fmi2FMUstate state = NULL;
+    size_t size = 0;
+    if (get(f->c, &state) > fmi2Warning || size_of(f->c, state, &size) > fmi2Warning) return 1;
+    char *bytes = malloc(size);
+    FILE *out = fopen(file, "wb");
+    int failed = !bytes || !out || serialize(f->c, state, bytes, size) > fmi2Warning ||
+                 fwrite(bytes, 1, size, out) != size;
+    if (out) fclose(out);
+    free(bytes);
+    return release(f->c, &state) > fmi2Warning || failed;
+}
+
+/* Sets ``f`` to the serialized FMU state in ``file``; 0 on success. */
+static int load_state(Fmu *f, const char *file) {
+    fmi2DeSerializeFMUstateTYPE *deserialize = symbol(f->library, "fmi2DeSerializeFMUstate");
+    fmi2SetFMUstateTYPE *set = symbol(f->library, "fmi2SetFMUstate");
+    fmi2FreeFMUstateTYPE *release = symbol(f->library, "fmi2FreeFMUstate");
+    FILE *in = fopen(file, "rb");
+    if (!in) return 1;
+    char bytes[1 << 16];
+    size_t size = fread(bytes, 1, sizeof(bytes), in);
+    fclose(in);
+    fmi2FMUstate state = NULL;
+    if (deserialize(f->c, bytes, size, &state) > fmi2Warning) return 1;
+    int failed = set(f->c, state) > fmi2Warning;
+    return release(f->c, &state) > fmi2Warning || failed;
+}
+
 /* One communication point of the loop, possibly in a thread of its own. */
 typedef struct {
     Fmu *plant, *controller;
@@ -143,11 +181,18 @@ static void report_pythons(void) {
 }
 
 static int loop(int argc, char **argv) {
-    int threads = 0, runs = 1, i = 0;
+    int threads = 0, runs = 1, i = 0, save_at = -1, from = -1;
+    const char *state_files[2] = {NULL, NULL};
     for (; i < argc && strncmp(argv[i], "--", 2) == 0; i++) {
         if (strcmp(argv[i], "--log") == 0) logging = 1;
         else if (strcmp(argv[i], "--threads") == 0) threads = 1;
         else if (strcmp(argv[i], "--runs") == 0 && i + 1 < argc) runs = atoi(argv[++i]);
+        else if ((strcmp(argv[i], "--save-state") == 0 || strcmp(argv[i], "--from-state") == 0) && i + 3 < argc) {
+            *(strcmp(argv[i], "--save-state") == 0 ? &save_at : &from) = atoi(argv[i + 1]);
+            state_files[0] = argv[i + 2];
+            state_files[1] = argv[i + 3];
+            i += 3;
+        }
         else { fprintf(stderr, "unknown option %s\n", argv[i]); return 2; }
     }
     argv += i;
@@ -168,14 +213,19 @@ static int loop(int argc, char **argv) {
         load(&controller, argv[5], argv[6]);
         instantiate(&plant, argv[2], argv[3], argv[4], "plant");
         instantiate(&controller, argv[5], argv[6], argv[7], "controller");
-        if (initialize(&plant, steps * p.h) || initialize(&controller, steps * p.h)) {
-            fprintf(stderr, "initialization failed\n");
+        if (from >= 0 ? load_state(&plant, state_files[0]) || load_state(&controller, state_files[1])
+                      : initialize(&plant, steps * p.h) || initialize(&controller, steps * p.h)) {
+            fprintf(stderr, "%s failed\n", from >= 0 ? "restoring the FMU states" : "initialization");
             return 1;
         }
         p.plant = &plant;
         p.controller = &controller;
-        for (p.k = 0; p.k <= steps; p.k++) {
+        for (p.k = from >= 0 ? from : 0; p.k <= steps; p.k++) {
             p.last = p.k == steps;
+            if (p.k == save_at && (save_state(&plant, state_files[0]) || save_state(&controller, state_files[1]))) {
+                fprintf(stderr, "saving the FMU states failed\n");
+                return 1;
+            }
             if (threads) {
                 pthread_t thread;
                 if (pthread_create(&thread, NULL, point, &p) != 0) { fprintf(stderr, "pthread_create failed\n"); return 1; }
