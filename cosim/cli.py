@@ -106,7 +106,8 @@ def command_run(args):
 
     try:
         summary = runner.run(system, out, args.algorithm, base_dir, progress=_progress if sys.stderr.isatty() else None,
-                             real_time=real_time, lenient=args.lenient, warn=_warn)
+                             real_time=real_time, lenient=args.lenient, warn=_warn, save_state=args.save_state,
+                             from_state=args.from_state)
     except BaseException:
         if watcher is not None:  # the run did not end: nothing will tell the watcher
             watcher.terminate()
@@ -368,6 +369,10 @@ def main(argv=None):
                      help="time between recorded rows [s], a multiple of the step (default: every step)")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--watch", action="store_true", help="follow the run in a window (crane-cosim watch) beside it")
+    run.add_argument("--save-state", metavar="T=FILE",
+                     help="write every component's FMU state at time T [s] into FILE (docs/importing.md, FMU state)")
+    run.add_argument("--from-state", metavar="FILE",
+                     help="start the run from the FMU states in FILE (--save-state of the same system)")
     run.add_argument("--real-time", action="store_true", help="pace every step to the wall clock (hardware in the loop)")
     run.add_argument("--on-overrun", choices=("warn", "abort"),
                      help="in real time, what a step that starts late does (default warn)")

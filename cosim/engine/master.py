@@ -221,9 +221,13 @@ class Master:
         setter = "set" + KINDS[unit.description.fmiVersion][variable.type][0]  # fmpy's setReal, setFloat64, ...
         self._call(unit, 0, 0.0, setter, [variable.valueReference], [fmu_value(port, value)])
 
-    def run(self, recorder=None, stop_time=None, progress=None):
+    def run(self, recorder=None, stop_time=None, progress=None, save_state=None, from_state=None):
         """Run the system; ``recorder(time, values)`` receives each row as it is computed: every
         communication point, or one per ``system.output_interval`` and the last point.
+
+        ``save_state`` is (step k, ``callback({component: serialized FMU state})``), called at
+        point k before its exchange; ``from_state`` is (step k, {component: serialized state}):
+        the run starts at point k from those states instead of initializing (engine/states.py).
 
         ``progress(fraction)`` is called now and then. An FMU that ends the simulation itself
         (fmi2Terminated, after fmi2Discard or fmi2OK) ends the run normally at its last
@@ -243,31 +247,18 @@ class Master:
             previous_handler = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
         try:
             self._instantiate()
-            for name, unit in self.units.items():
-                if unit.description.fmiVersion == "2.0":  # FMI 3.0 takes the times at initialization
-                    self._call(unit, 0, 0.0, "setupExperiment", None, 0.0, steps * h)
-                for variable_name, value in self.system.components[name].parameters.items():
-                    if variable_name in unit.ports:  # else ignored by the component's map
-                        self._set(unit, unit.ports[variable_name], value)
-            for name, source in self.sources.items():
-                values[name] = source(0.0)
-            for name, component, variable in self.targets:
-                self._set(self.units[component], self.units[component].ports[variable], values[name])
-            for unit in self.units.values():
-                self._call(unit, 0, 0.0, "enterInitializationMode",
-                           *((None, 0.0, steps * h) if unit.description.fmiVersion == "3.0" else ()))
-                self._call(unit, 0, 0.0, "exitInitializationMode")
-            for unit in self.units.values():
-                self._read(unit, values, 0, 0.0)
+            first = self._start(values, steps * h) if from_state is None else self._restore(*from_state, values)
             columns = self.columns()
             gauss_seidel = self.algorithm == "gauss-seidel"
             if self.real_time:
                 self.pacer = Pacer(h, self.pacing)
                 self.pacer.begin()
-            for k in range(steps + 1):
+            for k in range(first, steps + 1):
                 t = k * h
                 if interrupted:
                     raise KeyboardInterrupt
+                if save_state is not None and k == save_state[0]:
+                    save_state[1]({name: self._serialized(unit, k, t) for name, unit in self.units.items()})
                 if self.real_time:
                     try:
                         values["lateness"] = self.pacer.wait(k, t)
@@ -305,6 +296,46 @@ class Master:
             self._free()
             if previous_handler is not None:
                 signal.signal(signal.SIGINT, previous_handler)
+
+    def _start(self, values, stop_time):
+        """Set the parameters and the signals' first values, and initialize; returns step 0."""
+        for name, unit in self.units.items():
+            if unit.description.fmiVersion == "2.0":  # FMI 3.0 takes the times at initialization
+                self._call(unit, 0, 0.0, "setupExperiment", None, 0.0, stop_time)
+            for variable_name, value in self.system.components[name].parameters.items():
+                if variable_name in unit.ports:  # else ignored by the component's map
+                    self._set(unit, unit.ports[variable_name], value)
+        for name, source in self.sources.items():
+            values[name] = source(0.0)
+        for name, component, variable in self.targets:
+            self._set(self.units[component], self.units[component].ports[variable], values[name])
+        for unit in self.units.values():
+            self._call(unit, 0, 0.0, "enterInitializationMode",
+                       *((None, 0.0, stop_time) if unit.description.fmiVersion == "3.0" else ()))
+            self._call(unit, 0, 0.0, "exitInitializationMode")
+        for unit in self.units.values():
+            self._read(unit, values, 0, 0.0)
+        return 0
+
+    def _restore(self, k, states, values):
+        """Put every FMU in its serialized state of point ``k`` instead of initializing; returns k."""
+        t = k * self.system.step
+        for name, unit in self.units.items():
+            v3 = unit.description.fmiVersion == "3.0"
+            state = self._call(unit, k, t, "deserializeFMUState" if v3 else "deSerializeFMUstate", states[name])
+            self._call(unit, k, t, "setFMUState" if v3 else "setFMUstate", state)
+            self._call(unit, k, t, "freeFMUState" if v3 else "freeFMUstate", state)
+        for unit in self.units.values():
+            self._read(unit, values, k, t)
+        return k
+
+    def _serialized(self, unit, k, t):
+        """The serialized FMU state of ``unit`` at point ``k``, time ``t`` [s]."""
+        v3 = unit.description.fmiVersion == "3.0"
+        state = self._call(unit, k, t, "getFMUState" if v3 else "getFMUstate")
+        data = bytes(self._call(unit, k, t, "serializeFMUState" if v3 else "serializeFMUstate", state))
+        self._call(unit, k, t, "freeFMUState" if v3 else "freeFMUstate", state)
+        return data
 
     def overruns(self):
         """The real-time figures of the last run (``cosim.engine.realtime.Pacer.figures``), or None."""

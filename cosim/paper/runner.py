@@ -7,7 +7,7 @@ import platform
 import sys
 from pathlib import Path
 
-from ..engine import recording
+from ..engine import recording, states
 from ..engine.master import Master, StepFailure
 from ..engine.recording import CsvRecorder
 from ..system import ConfigurationError
@@ -55,10 +55,30 @@ def _settings(system, master, algorithm, command):
     }
 
 
+def _state_options(master, save_state, from_state):
+    """The master's ``save_state`` and ``from_state`` of the options, every problem refused first."""
+    saving = starting = None
+    if from_state is not None:
+        states.check_capable(master, "--from-state")
+        starting = states.read(from_state, master)
+    if save_state is not None:
+        states.check_capable(master, "--save-state")
+        k, path = states.save_point(save_state, master.system.step, master.system.stop_time)
+        if starting is not None and k < starting[0]:
+            raise ConfigurationError([f"--save-state {save_state}: the run starts later, at t = "
+                                      f"{starting[0] * master.system.step:g} s (--from-state)"])
+        saving = (k, lambda found: states.write(path, master, k, k * master.system.step, found))
+    return saving, starting
+
+
 def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, command=None, real_time=False,
-        lenient=False, warn=None):
+        lenient=False, warn=None, save_state=None, from_state=None):
     """Run ``system`` and write its results into ``out_dir``; returns the metrics (or None when the
     system declares no metric roles).
+
+    ``save_state`` ("T=FILE") writes every component's FMU state at time T [s] into FILE;
+    ``from_state`` (a FILE so written, for the same system) starts the run there, and the rows and
+    metrics are those from that time on (cosim.engine.states).
 
     ``lenient`` loads FMUs whose model description fmpy's validation rejects; ``warn(text)``
     receives what the system's file and --lenient accepted with a remark, before the run.
@@ -75,6 +95,7 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     problems = metrics.check_roles(roles, master.column_types()) if roles is not None else []
     if problems:
         raise ConfigurationError([f"{system.name}: {problem}" for problem in problems])
+    saving, starting = _state_options(master, save_state, from_state)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("metrics.json", "plot.png"):
@@ -85,7 +106,7 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     results_path = out_dir / "results.csv"
     with CsvRecorder(results_path, master.columns()) as recorder:
         try:
-            master.run(recorder, progress=progress)
+            master.run(recorder, progress=progress, save_state=saving, from_state=starting)
         except StepFailure as failure:
             raise RunFailed(f"{system.name}: the run stopped at step {failure.step} (t = {failure.time:.6g} s): "
                             f"{failure}\nthe {recorder.written()} rows before it are in {results_path}") from None
