@@ -60,7 +60,7 @@ def main():
     if args.pairs < 1:
         parser.error(f"--pairs must be at least 1, not {args.pairs}")
     print(host.describe())
-    print(f"| FMU | FMI | serialized state | get + set + free | serialize + deserialize + free |\n|---|---|---|---|---|")
+    print("| FMU | FMI | serialized state | get + set + free | serialize + deserialize + free |\n|---|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="bench_fmu_state_") as scratch:
         for fmi in ("2", "3"):
             built = build_fmus.build_all(scratch, MODELS, log=lambda line: None, fmi=fmi)
