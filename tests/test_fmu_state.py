@@ -390,3 +390,36 @@ def test_the_hil_scenario_cannot_save_the_testbed_and_says_so(tmp_path):
     done = cosim("run", "hil-e1-proposed", "--out", tmp_path / "out", "--save-state", f"1={tmp_path / 'x'}")
     assert done.returncode == 2, done.stderr
     assert "plant" in done.stderr and 'declares canGetAndSetFMUstate="false"' in done.stderr
+
+
+def _forged(data, offset, replacement):
+    """``data`` with ``replacement`` at ``offset`` and its CRC-32 made right again (zlib's CRC-32 is
+    the same IEEE one), so that only the changed field can refuse it."""
+    import zlib
+    body = bytearray(data[:-4])
+    body[offset:offset + len(replacement)] = replacement
+    return bytes(body) + zlib.crc32(bytes(body)).to_bytes(4, "little")
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_another_format_version_model_or_build_is_refused_by_its_header(units, fmi):
+    plant, controller = units(fmi)
+    deserialize = "deserializeFMUState" if fmi == "3" else "deSerializeFMUstate"
+    data = _serialized(plant)
+    assert "has format version 2; this FMU reads version 1" in plant.refused(
+        deserialize, data[:8] + (2).to_bytes(4, "little") + data[12:])
+    assert "is of CraneFake, not of CranePlant" in plant.refused(
+        deserialize, _forged(data, 16, b"CraneFake\0\0\0\0\0\0\0\0\0\0\0\0"))
+    assert "is of another build of CranePlant" in plant.refused(deserialize, _forged(data, 80, b"0"))
+    _still_usable(plant, controller)
+
+
+def test_a_null_or_foreign_state_pointer_is_refused(units):
+    plant, controller = units("2")
+    state = plant.slave.getFMUstate()
+    plant.slave.freeFMUstate(state)
+    assert "the FMU state is NULL" in plant.refused("setFMUstate", None)
+    other = controller.slave.getFMUstate()
+    assert "the FMU state is of CraneController (FMI 2.0" in plant.refused("setFMUstate", other)
+    controller.slave.freeFMUstate(other)
+    _still_usable(plant, controller)
