@@ -476,6 +476,9 @@ def main(argv=None):
     except StudyStopped as stopped:
         print(f"crane-cosim: the study stopped: {stopped}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader of the output went away (crane-cosim list | head): nothing to say
+        sys.stdout = None  # no flush at exit into the closed pipe
+        return 1
     except OSError as error:  # a folder that cannot be made or written to
         where = f": {error.filename}" if error.filename else ""
         print(f"crane-cosim: {error.strerror or error}{where}; choose another --out folder, or check its "

@@ -27,6 +27,15 @@ def test_list_names_every_scenario():
     assert any(line.startswith("hil-e1-proposed") for line in lines)
 
 
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    """crane-cosim list | head -1: the closed pipe is no error about an --out folder, nor a traceback."""
+    listing = subprocess.Popen([sys.executable, "-m", "cosim.cli", "list"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE)
+    listing.stdout.close()  # before the command writes its first line
+    said = listing.stderr.read().decode()
+    assert listing.wait() == 1 and said == ""
+
+
 def test_run_with_overrides_and_jacobi(tmp_path):
     out = tmp_path / "run"
     done = cosim("run", "g1-proposed-xd1", "--out", out, "--set", "controller.k_p=1.5", "--stop-time", "3",
