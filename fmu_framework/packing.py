@@ -400,11 +400,11 @@ def share_runtime(container):
             else:
                 kept.setdefault(path, data)
         texts[prefix] = entries[prefix + "resources/python-runtime.txt"].decode()
-        packed = re.search(r"^packed \. (\S+)$", texts[prefix], re.MULTILINE)
         preloads += [line for line in re.findall(r"^preload .*$", texts[prefix], re.MULTILINE) if line not in preloads]
     # whichever embedded FMU is instantiated first starts the runtime for all: each names every preload
+    version = re.search(r"^packed \. (\S+)$", next(iter(texts.values())), re.MULTILINE)[1]
+    shared = [f"packed ../../../../binaries/{records[0]['platform']} {version}", *preloads]
     for prefix, text in texts.items():
-        shared = [f"packed ../../../../binaries/{records[0]['platform']} {packed[1]}", *preloads]
         entries[prefix + "resources/python-runtime.txt"] = (runtime_line.sub("", text) + "\n".join(shared)
                                                              + "\n").encode()
     for path, members in zips.items():
@@ -420,9 +420,10 @@ def share_runtime(container):
                      "probe": "; ".join(sorted({record["probe"] for record in records})),
                      "shared by": embedded, "files": files}
     description = ElementTree.fromstring(entries["modelDescription.xml"])
-    for interface in description:
-        if interface.tag in ("CoSimulation", "ModelExchange") and _all_carry_runtime(entries, embedded):
-            interface.set("needsExecutionTool", "false")
+    if _all_carry_runtime(entries, embedded):
+        for interface in description:
+            if interface.tag in ("CoSimulation", "ModelExchange"):
+                interface.set("needsExecutionTool", "false")
     entries["modelDescription.xml"] = ElementTree.tostring(description, encoding="UTF-8", xml_declaration=True)
     partial = container.with_name(container.name + ".part")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
