@@ -62,7 +62,7 @@ FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 PROJECT_PACKAGES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "fmu_blocks", "testbed",
                     "pythonfmu", "pythonfmu3")
 #: what a model package needs beyond crane/ and the framework: package -> [(package, modules)]
-EXTRA_SOURCES = {"fmu_testbed": [("testbed", ("__init__.py", "protocol.py"))]}
+EXTRA_SOURCES = {"fmu_testbed": [("testbed", ("__init__.py", "protocol.py", "keys.py", "link.py"))]}
 #: the runtime part of the framework common to both versions (build-time modules stay out of FMUs)
 FRAMEWORK_RUNTIME = ("__init__.py", "units.py", "variables.py", "model.py")
 #: Zig target, library suffix and extra flags of each operating system

@@ -1,4 +1,5 @@
-"""``crane-testbed``: serve the testbed protocol from an emulated crane (see testbed/emulator.py)."""
+"""``crane-testbed``: serve the testbed protocol from an emulated crane (see testbed/emulator.py);
+``crane-testbed keygen FILE``: write a new pre-shared key file for both ends."""
 import argparse
 import errno
 import logging
@@ -9,6 +10,7 @@ import sys
 from cosim.engine.realtime import cpu_problems, prepare_process
 from crane import contract, parameters
 
+from . import keys
 from .emulator import Emulator, Faults, Settings
 
 
@@ -54,11 +56,32 @@ def _plant(assignments):
     return plant
 
 
+def keygen(argv):
+    parser = argparse.ArgumentParser(prog="crane-testbed keygen",
+                                     description="write a new pre-shared key file (32 random bytes, mode 0600) for the "
+                                                 "bridge and the testbed; an existing file is never overwritten")
+    parser.add_argument("file", help="the key file to write")
+    args = parser.parse_args(argv)
+    try:
+        keys.generate(args.file)
+    except keys.KeyFileError as error:
+        raise SystemExit(f"crane-testbed keygen: {error}") from None
+    print(f"crane-testbed keygen: wrote {args.file} (mode 0600); copy it to the other end, privately, and name it "
+          f"there: the bridge's key_file parameter or {keys.KEY_FILE_VARIABLE}, the testbed's --key")
+    return 0
+
+
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="crane-testbed", description=__doc__.splitlines()[0])
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["keygen"]:
+        return keygen(argv[1:])
+    parser = argparse.ArgumentParser(prog="crane-testbed", description=__doc__.splitlines()[0],
+                                     epilog="crane-testbed keygen FILE: write a new key file")
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default %(default)s)")
     parser.add_argument("--port", type=int, default=47800, help="UDP port (default %(default)s; 0: any)")
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="realtime")
+    parser.add_argument("--key", metavar="FILE",
+                        help="the pre-shared key file (crane-testbed keygen); needed off loopback")
     parser.add_argument("--peer", metavar="HOST:PORT", help="serve only datagrams from this address (default: any)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE", help="a plant parameter (M, m, l, g, F_r0, epsilon, k_r)")
     parser.add_argument("--set-file", action="append", metavar="identified.json",
@@ -108,8 +131,11 @@ def main(argv=None):
     settings = Settings(plant, args.x_resolution, math.radians(args.theta_resolution), args.noise_x,
                         math.radians(args.noise_theta), args.rates, args.clock, args.watchdog, args.force_limit)
     try:
+        key = keys.load(args.key) if args.key else None
         emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port,
-                            peer)
+                            peer, key)
+    except keys.KeyFileError as error:
+        raise SystemExit(f"crane-testbed: {error}") from None
     except OSError as error:
         advice = ("is another crane-testbed running there? Stop it, or choose another --port"
                   if error.errno == errno.EADDRINUSE else "--host must be an address of this machine")
@@ -119,6 +145,7 @@ def main(argv=None):
     # before serve() starts the 1 kHz thread, which inherits the scheduling class and the core
     for warning in prepare_process(args.priority, args.cpu, args.lock_memory)[1]:
         print(f"crane-testbed: {warning}", file=sys.stderr, flush=True)
+    print(f"crane-testbed: {'key file ' + args.key if args.key else 'no key (loopback only)'}", file=sys.stderr)
     print(f"crane-testbed: {args.clock} emulator listening on {emulator.address[0]}:{emulator.address[1]}", flush=True)
     try:
         emulator.serve()

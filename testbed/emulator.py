@@ -5,8 +5,8 @@ faults, so that the hardware-in-the-loop path is tested without hardware.
 Two clocks:
 - **lockstep**: a COMMAND's time is the end of the step its force is for; each valid command
   advances the crane to that time with its force held, and the STATE at that time answers it. A
-  repeated command (a retry) gets the same answer again without advancing. Fast and
-  deterministic, for tests; it is the sampled-data loop of the simulated plant.
+  retry (a new command with the same time) gets the same measurement again without advancing.
+  Fast and deterministic, for tests; it is the sampled-data loop of the simulated plant.
 - **realtime**: the crane is integrated at 1 kHz on the wall clock with the latest force, as
   hardware is; a COMMAND is answered at once with the latest state (so the bridge's outputs
   after a step are the state at the step's start plus the round trip). From the first valid
@@ -19,9 +19,13 @@ thread of its own, an answer had to wait for that thread to hand over Python's l
 on an idle machine and 100 ms with the real-time scheduling class (bench/hil.py measured it;
 docs/real-time.md).
 
+What to act on, answer or drop is the receiver's (testbed/receiver.py): the handshake, the
+session's keys and sequence numbers.
+
 The drive, as a real one, delivers at most ``force_limit`` newtons: a command beyond it is
 clipped (and counted), so that no command can make the crane's integration fail.
 """
+import dataclasses
 import gc
 import heapq
 import logging
@@ -36,7 +40,8 @@ from dataclasses import dataclass, field
 from crane import integrate, parameters, plant
 from fmu_plant.crane_plant import MAX_SUBSTEPS
 
-from . import protocol
+from . import keys, protocol
+from .receiver import Receiver
 
 log = logging.getLogger("crane-testbed")
 REALTIME_RATE = 1000.0  # [Hz], the real-time integration rate
@@ -44,7 +49,7 @@ REALTIME_RATE = 1000.0  # [Hz], the real-time integration rate
 
 @dataclass
 class Faults:
-    """Injected faults: ``drop`` a fraction of answers, ``delay`` each answer [s], stop answering
+    """Injected faults: ``drop`` a fraction of answers (STATEs), ``delay`` each answer [s], stop answering
     after ``silent_after`` answers (None: never; the commands still act, as when the return
     path of the link fails)."""
 
@@ -73,28 +78,31 @@ class Settings:
 class Emulator:
     """Serves the protocol on a UDP socket; ``serve()`` runs until ``stop()``.
 
-    ``counters`` tells how many commands were answered, and how many datagrams were dropped as
-    invalid, as late or repeated, or by fault injection.
+    ``key`` is the pre-shared key (32 bytes), None for none: allowed on loopback only.
+    ``counters`` tells how many commands were answered (and of them, how many were retries), how
+    many handshakes were made, how many datagrams were dropped and why (receiver.DROPS), and what
+    the drive, the watchdog and fault injection did.
     """
 
-    def __init__(self, settings=None, faults=None, host="127.0.0.1", port=0, peer=None):
+    def __init__(self, settings=None, faults=None, host="127.0.0.1", port=0, peer=None, key=None):
+        keys.require_key_off_loopback(key, host, "crane-testbed does not listen on")
         self.settings = settings or Settings()
         self.faults = faults or Faults()
         self.random = random.Random(self.faults.seed)
+        self.receiver = Receiver(key, peer)
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.socket.bind((host, port))
         self.socket.setblocking(False)
         self.address = self.socket.getsockname()
-        self.peer = peer  # only datagrams from this address are served, once known
         self.state = (0.0, 0.0, 0.0, 0.0)
         self.time = 0.0
         self.force = 0.0
         self.last_command = time.monotonic()
         self.watchdog_tripped = False
         self.armed = False  # the watchdog watches from the first valid command on
-        self.answers = {}  # lockstep: sequence -> the STATE sent, for retries
-        self.counters = {"answered": 0, "invalid": 0, "foreign": 0, "repeated": 0, "dropped_by_fault": 0,
-                         "watchdog_trips": 0, "clipped": 0}
+        self.measured = None  # lockstep: the last measurement, for a retry at its time
+        self.counters = self.receiver.counters
+        self.counters.update(answered=0, repeated=0, dropped_by_fault=0, watchdog_trips=0, clipped=0)
         self.delayed = []  # (due [s, monotonic], order, data, address) of answers held back by Faults.delay
         self._next_tick = None  # [s, monotonic] of the real-time clock's next tick
         self._stop = threading.Event()
@@ -124,7 +132,7 @@ class Emulator:
         if self.faults.drop and self.random.random() < self.faults.drop:
             self.counters["dropped_by_fault"] += 1
             return
-        data = protocol.encode_state(state)
+        data = self.receiver.encode_state(state)
         if self.faults.delay:
             heapq.heappush(self.delayed, (time.monotonic() + self.faults.delay, len(self.delayed), data, address))
             return
@@ -148,31 +156,25 @@ class Emulator:
         return math.copysign(limit, command.F_a)
 
     def _handle(self, data, address):
-        if self.peer is not None and address != self.peer:
-            self.counters["foreign"] += 1
+        action = self.receiver.handle(data, address)
+        if action is None:
             return
-        try:
-            command = protocol.decode(data, protocol.COMMAND)
-        except protocol.ProtocolError as error:
-            self.counters["invalid"] += 1
-            log.debug("dropped a datagram from %s: %s", address, error)
+        if action[0] == "welcome":
+            self._transmit(action[1], address)
             return
+        command = action[1]
         self.last_command = time.monotonic()
         self.armed = True
         tripped = self.watchdog_tripped
-        if self.settings.clock == "lockstep":
-            if command.sequence in self.answers:
-                self.counters["repeated"] += 1
-                answer = self.answers[command.sequence]
-            else:
-                self.force = self._drive(command)
-                if command.time > self.time:
-                    self._advance(command.time - self.time, self.force)
-                answer = self._measure(command.sequence)
-                self.answers = {command.sequence: answer}
+        self.force = self._drive(command)
+        if self.settings.clock == "lockstep" and command.time <= self.time and self.measured is not None:
+            self.counters["repeated"] += 1  # a retry: the same measurement, the bridge's new sequence
+            answer = dataclasses.replace(self.measured, sequence=command.sequence)
         else:
-            self.force = self._drive(command)
-            answer = self._measure(command.sequence)  # still flags the trip, once
+            if self.settings.clock == "lockstep" and command.time > self.time:
+                self._advance(command.time - self.time, self.force)
+            answer = self._measure(command.sequence)  # in real time, still flags the trip, once
+            self.measured = answer
         if tripped:
             log.info("command %d after the watchdog trip: drive enabled again", command.sequence)
             self.watchdog_tripped = False

@@ -1,8 +1,10 @@
 """The testbed emulator on loopback: lockstep answers, retries, the watchdog, injected faults,
 and malformed datagrams that never crash it."""
+import dataclasses
 import math
 import re
 import socket
+import struct
 import time
 
 import pytest
@@ -13,73 +15,103 @@ from crane import parameters
 from crane.integrate import advance
 from crane.plant import state_derivative
 from fmu_plant.crane_plant import MAX_SUBSTEPS
-from testbed import cli, protocol
+from testbed import cli, keys, protocol
+from testbed.link import Link, LinkError
+from testbed.receiver import DROPS
 from testbed.emulator import Emulator, Faults, Settings
 
 
 @pytest.fixture
 def serve(start_emulator):
-    """An emulator and a client socket bound to loopback."""
+    """An emulator, and a bridge's link to it in a session (protocol version 2, no key: loopback)."""
+    links = []
+
     def start(**kwargs):
         emulator = start_emulator(**kwargs)
-        client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        client.bind(("127.0.0.1", 0))
-        client.settimeout(1.0)
-        return emulator, client
-    return start
+        link = Link(*emulator.address, timeout=1.0, retries=0)
+        link.handshake()
+        links.append(link)
+        return emulator, link
+    yield start
+    for link in links:
+        link.close()
 
 
-def _ask(client, emulator, sequence, t, force):
-    client.sendto(protocol.encode_command(protocol.Command(sequence, t, force)), emulator.address)
-    return protocol.decode(client.recv(2048), protocol.STATE)
+def _ask(link, t, force):
+    return link.exchange(t, force, f"at t = {t}")
+
+
+def _receive(link):
+    return protocol.decode(link.socket.recv(2048), protocol.STATE, link.session.auth, link.session.number)
 
 
 def test_lockstep_is_the_plants_sampled_data_loop(serve):
-    emulator, client = serve(settings=Settings(x_resolution=1e-12, theta_resolution=1e-12, rates=True))
+    emulator, link = serve(settings=Settings(x_resolution=1e-12, theta_resolution=1e-12, rates=True))
     p = parameters.TESTBED
     y = (0.0, 0.0, 0.0, 0.0)
     for k in range(200):
         force = 5.0 * math.cos(0.7 * k * 0.005)
-        state = _ask(client, emulator, k, (k + 1) * 0.005, force)
+        state = _ask(link, (k + 1) * 0.005, force)
         args = (force, p["M"], p["m"], p["l"], p["g"], p["F_r0"], p["epsilon"], p["k_r"])
         y = advance(lambda z: state_derivative(z, *args), y, 0.005, 1e-10, 1e-10, MAX_SUBSTEPS)[0]
-        assert state.sequence == k and state.time == pytest.approx((k + 1) * 0.005)
+        assert state.sequence == k + 1 and state.time == pytest.approx((k + 1) * 0.005)
     assert (state.x, state.x_dot, state.theta, state.theta_dot) == pytest.approx(y, abs=1e-11)
     assert state.flags & protocol.RATES_VALID
 
 
 def test_encoders_quantise_and_an_encoder_only_testbed_sends_no_rates(serve):
-    emulator, client = serve()
+    emulator, link = serve()
     for k in range(100):
-        state = _ask(client, emulator, k, (k + 1) * 0.005, 8.0)
+        state = _ask(link, (k + 1) * 0.005, 8.0)
     assert state.x == pytest.approx(round(state.x / 1e-4) * 1e-4, abs=1e-15)
     assert state.x > 0 and state.x_dot == 0.0 and not state.flags & protocol.RATES_VALID
 
 
 def test_a_retried_command_gets_the_same_answer_without_advancing(serve):
-    emulator, client = serve()
-    first = _ask(client, emulator, 1, 0.5, 10.0)
-    again = _ask(client, emulator, 1, 0.5, 10.0)
-    assert first == again and emulator.counters["repeated"] == 1
+    emulator, link = serve()
+    first = _ask(link, 0.5, 10.0)
+    again = _ask(link, 0.5, 10.0)  # the next sequence number, the same time: the bridge's retry
+    assert again.sequence == first.sequence + 1
+    assert again == dataclasses.replace(first, sequence=again.sequence) and emulator.counters["repeated"] == 1
 
 
 def test_a_force_beyond_the_drive_is_clipped_not_a_crash(serve):
     """A valid command of 1e300 N once stopped the emulator (its integration failed)."""
-    emulator, client = serve(settings=Settings(x_resolution=1e-12, theta_resolution=1e-12, force_limit=50.0))
-    clipped = _ask(client, emulator, 1, 0.005, 1e300)
+    emulator, link = serve(settings=Settings(x_resolution=1e-12, theta_resolution=1e-12, force_limit=50.0))
+    clipped = _ask(link, 0.005, 1e300)
     assert emulator.counters["clipped"] == 1
     other, reference = serve(settings=Settings(x_resolution=1e-12, theta_resolution=1e-12))
-    assert _ask(reference, other, 1, 0.005, 50.0).x == pytest.approx(clipped.x, rel=1e-9)  # the limit acted
-    assert math.isfinite(_ask(client, emulator, 2, 0.01, -1e300).x)  # and it still answers
+    assert _ask(reference, 0.005, 50.0).x == pytest.approx(clipped.x, rel=1e-9)  # the limit acted
+    assert math.isfinite(_ask(link, 0.01, -1e300).x)  # and it still answers
 
 
-def test_malformed_datagrams_are_dropped_and_counted(serve):
-    emulator, client = serve()
-    for junk in (b"", b"x" * 28, protocol.encode_command(protocol.Command(1, 0.0, 1.0))[:-1],
-                 protocol.encode_state(protocol.State(1, 0, 0, 0, 0, 0, 0))):
-        client.sendto(junk, emulator.address)
-    assert _ask(client, emulator, 2, 0.005, 0.0).sequence == 2  # still serving
-    assert emulator.counters["invalid"] == 4
+def test_malformed_stale_and_unauthentic_datagrams_are_dropped_and_counted(serve):
+    emulator, link = serve()
+    session = link.session
+    command = protocol.encode_command(session, protocol.Command(1, 0.005, 1.0))
+    forged = protocol.encode_command(protocol.Session(session.number, protocol.Authenticator(b"k" * 32)),
+                                     protocol.Command(9, 0.005, 1.0))
+    version_1 = struct.pack("<IHHIdd", protocol.MAGIC, 1, 1, 1, 0.005, 1.0)
+    for junk in (b"", b"x" * 52, command[:-1], protocol.encode_state(session, protocol.State(1, 0, 0, 0, 0, 0, 0)),
+                 version_1, forged, command[:8] + b"\0\0\0\0" + command[12:]):
+        link.socket.sendto(junk, emulator.address)
+    assert _ask(link, 0.005, 0.0).sequence == 1  # still serving; then command 1 again is a replay
+    link.socket.sendto(command, emulator.address)
+    assert _ask(link, 0.01, 0.0).sequence == 2
+    counts = {kind: emulator.counters[kind] for kind in DROPS}
+    assert counts == {"malformed": 4, "old_version": 1, "foreign": 0, "other_session": 1, "bad_mac": 1, "stale": 1}
+    assert emulator.force == 0.0  # no forged force acted
+
+
+def test_a_replayed_hello_opens_no_session_and_a_new_one_takes_over(serve):
+    emulator, link = serve()
+    _ask(link, 0.005, 3.0)
+    hello = protocol.encode_hello(protocol.Authenticator(protocol.NO_KEY), protocol.Hello(b"n" * 16))
+    for _ in range(2):
+        link.socket.sendto(hello, emulator.address)
+    link.handshake()  # a second session: its first command makes it current
+    assert _ask(link, 0.01, 4.0).sequence == 1
+    assert emulator.counters["stale"] == 1 and emulator.counters["handshakes"] == 3 and emulator.force == 4.0
 
 
 @settings(max_examples=200, deadline=None)
@@ -87,43 +119,43 @@ def test_malformed_datagrams_are_dropped_and_counted(serve):
 def test_random_bytes_never_crash_the_emulator(data):
     emulator = Emulator()
     emulator._handle(data, ("127.0.0.1", 9))  # the handler every datagram goes through
-    assert emulator.counters["answered"] + emulator.counters["invalid"] == 1
+    assert emulator.counters["answered"] == 0 and sum(emulator.counters[kind] for kind in DROPS) == 1
     emulator.socket.close()
 
 
 def test_dropped_answers_and_a_silent_testbed(serve):
-    emulator, client = serve(faults=Faults(drop=0.5, seed=3, silent_after=40))
+    emulator, link = serve(faults=Faults(drop=0.5, seed=3, silent_after=40))
     for k in range(60):
-        client.sendto(protocol.encode_command(protocol.Command(k, (k + 1) * 0.005, 0.0)), emulator.address)
+        link.send((k + 1) * 0.005, 0.0)
     # each of the first 40 commands is answered or dropped, however long the machine takes; every
     # answer sent arrives on loopback, so they are read until the two make 40. The emulator counts
     # an answer before it decides to drop it, so the count is looked at again between short waits.
     received = []
-    client.settimeout(0.05)
+    link.socket.settimeout(0.05)
     deadline = time.monotonic() + 60.0  # only against a hang
     while len(received) + emulator.counters["dropped_by_fault"] < 40:
         assert time.monotonic() < deadline, (emulator.counters, received)
         try:
-            received.append(protocol.decode(client.recv(2048), protocol.STATE).sequence)
+            received.append(_receive(link).sequence)
         except socket.timeout:
             continue
     # and none after the 40th: the emulator, silent from then on, sent nothing more
-    client.settimeout(0.2)
+    link.socket.settimeout(0.2)
     with pytest.raises(socket.timeout):
-        client.recv(2048)
+        link.socket.recv(2048)
     assert 10 < len(received) < 30  # about half of the first 40; none after
     assert emulator.counters["dropped_by_fault"] + len(received) == 40
-    assert max(received) < 40 and len(set(received)) == len(received)
+    assert max(received) <= 40 and len(set(received)) == len(received)
 
 
 def test_realtime_watchdog_zeroes_the_force_after_a_silence(serve, caplog):
     """How soon after 50 ms the force is zero is a matter of the machine (bench/hil.py); that it is
     zeroed, after at least 50 ms of silence and only once armed, is the emulator's logic."""
     started = time.monotonic()
-    emulator, client = serve(settings=Settings(clock="realtime", rates=True))
+    emulator, link = serve(settings=Settings(clock="realtime", rates=True))
     time.sleep(0.1)
     assert emulator.counters["watchdog_trips"] == 0  # armed by the first command only
-    _ask(client, emulator, 1, 0.005, 15.0)
+    _ask(link, 0.005, 15.0)
     deadline = time.monotonic() + 60.0
     while emulator.counters["watchdog_trips"] == 0:  # no command from now on
         assert time.monotonic() < deadline
@@ -131,19 +163,19 @@ def test_realtime_watchdog_zeroes_the_force_after_a_silence(serve, caplog):
     assert emulator.counters["watchdog_trips"] == 1 and emulator.force == 0.0
     silence = float(re.search(r"no valid command for ([\d.]+) ms", caplog.text).group(1))
     assert silence >= 50.0  # printed to 0.1 ms
-    state = _ask(client, emulator, 2, 0.01, 0.0)
+    state = _ask(link, 0.01, 0.0)
     assert state.flags & protocol.WATCHDOG  # raised until this command
     assert not emulator.watchdog_tripped
     assert 0.0 < emulator.time <= time.monotonic() - started  # the crane moved on the wall clock, never ahead of it
 
 
 def test_datagrams_from_another_address_are_dropped(serve):
-    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    stranger.bind(("127.0.0.1", 0))
-    emulator, client = serve(peer=None)
-    emulator.peer = client.getsockname()
-    stranger.sendto(protocol.encode_command(protocol.Command(1, 0.005, 1.0)), emulator.address)
-    assert _ask(client, emulator, 2, 0.005, 0.0).sequence == 2
+    emulator, link = serve()
+    emulator.receiver.peer = link.socket.getsockname()
+    stranger = Link(*emulator.address, timeout=0.2, retries=0)
+    with pytest.raises(LinkError, match="no session"):
+        stranger.handshake()
+    assert _ask(link, 0.005, 0.0).sequence == 1
     assert emulator.counters["foreign"] == 1
     stranger.close()
 
@@ -155,12 +187,23 @@ def test_datagrams_from_another_address_are_dropped(serve):
     (["--set", "mass=1"], "--set 'mass=1': expected NAME=VALUE with NAME one of M, m, l, g, F_r0, epsilon, k_r"),
     (["--noise-theta", "-0.1"], "--noise-theta must be >= 0, got -0.1"),
     (["--peer", "127.0.0.1:99999"], "expected HOST:PORT with PORT in [0, 65535]"),
-    (["--host", "10.255.255.254"], "cannot listen on 10.255.255.254:0: Cannot assign requested address; --host must "
-                                   "be an address of this machine"),
+    (["--host", "10.255.255.254"], "crane-testbed does not listen on 10.255.255.254 without a key: it is not a "
+                                   "loopback address"),
+    (["--host", "10.255.255.254", "--key", "{key}"], "cannot listen on 10.255.255.254:0: Cannot assign requested "
+                                                     "address; --host must be an address of this machine"),
+    (["--key", "{missing}"], "missing.key does not exist; make one with `crane-testbed keygen"),
+    (["--key", "{readable}"], "readable.key can be read or written by others than its owner (mode 0644): a key "
+                              "others can read authenticates nothing; `chmod 600"),
+    (["--key", "{short}"], "short.key does not hold 64 hexadecimal digits"),
 ])
-def test_crane_testbed_refuses_bad_arguments_by_name(capsys, arguments, message):
+def test_crane_testbed_refuses_bad_arguments_by_name(capsys, tmp_path, arguments, message):
+    files = {name: tmp_path / f"{name}.key" for name in ("key", "missing", "readable", "short")}
+    for name in ("key", "readable", "short"):
+        keys.generate(files[name])
+    files["readable"].chmod(0o644)
+    files["short"].write_text("00ff\n")
     with pytest.raises(SystemExit) as refused:
-        cli.main(["--port", "0", *arguments])
+        cli.main(["--port", "0", *(argument.format(**files) for argument in arguments)])
     assert message in f"{refused.value.code}{capsys.readouterr().err}"
 
 
@@ -173,3 +216,19 @@ def test_crane_testbed_on_a_port_in_use_says_what_to_do():
     taken.close()
     assert refused.value.code == (f"crane-testbed: cannot listen on 127.0.0.1:{port}: Address already in use; is "
                                   "another crane-testbed running there? Stop it, or choose another --port")
+
+
+def test_keygen_writes_a_key_only_its_owner_reads_and_never_overwrites_one(tmp_path, capsys):
+    path = tmp_path / "rig.key"
+    assert cli.main(["keygen", str(path)]) == 0
+    assert "copy it to the other end" in capsys.readouterr().out
+    assert path.stat().st_mode & 0o777 == 0o600
+    key = keys.load(path)
+    assert len(key) == 32 and key != protocol.NO_KEY and path.read_text() == key.hex() + "\n"
+    with pytest.raises(SystemExit) as refused:
+        cli.main(["keygen", str(path)])
+    assert "exists already; it is not overwritten" in str(refused.value.code)
+    assert keys.load(path) == key
+    other = tmp_path / "other.key"
+    cli.main(["keygen", str(other)])
+    assert keys.load(other) != key  # random, not derived from anything

@@ -1,6 +1,7 @@
 """Fuzzing (hypothesis) of the three parsers that read outside input: map files
 (``cosim.swap.from_data`` and ``load``), SSP files (``cosim.ssp.read``: the .ssd XML and the
-.ssp archive) and testbed datagrams (``testbed.protocol.decode``).
+.ssp archive), testbed datagrams (``testbed.protocol.decode``), and the two receivers of the
+testbed protocol, fed random and mutated datagrams by the hundred thousand.
 
 Each must return a valid result or refuse with its own exception, whose message says where the
 problem is (``ConfigurationError`` naming the file, ``ProtocolError`` naming the field), whatever
@@ -13,10 +14,13 @@ The example counts keep the whole file within about 20 s on two cores, shrinking
 """
 import contextlib
 import copy
+import hashlib
+import hmac
 import io
 import json
 import math
 import os
+import random
 import shutil
 import signal
 import struct
@@ -35,7 +39,10 @@ from cosim import scenario, ssp, swap
 from cosim.system import Component, ConfigurationError, Connection, Signal, System
 from cosim.engine.transformations import Hop
 from testbed import protocol
-from testbed.protocol import COMMAND, STATE, Command, ProtocolError, State
+from testbed.link import Link
+from testbed.protocol import (COMMAND, HELLO, STATE, WELCOME, Authenticator, Command, ProtocolError, Session,
+                              State)
+from testbed.receiver import DROPS, Receiver
 
 CALL_LIMIT = 60.0  # [s] that one parse may take before it counts as a hang: a guard, not a speed
 # No time limit per example (files are written), no explain phase (it reruns a failure many
@@ -739,36 +746,60 @@ def test_inputs_found_by_fuzzing_are_refused(work, reader, content):
 
 
 # --- testbed datagrams -----------------------------------------------------------------------
-MAGIC = 0x59525243  # the layout of docs/testbed-protocol.md, written here independently of protocol.py
-SIZES = {COMMAND: 28, STATE: 60}
-u16, u32 = st.integers(0, 2 ** 16 - 1), st.integers(0, 2 ** 32 - 1)
+# the layout of docs/testbed-protocol.md, written here independently of protocol.py
+MAGIC = 0x59525243
+SIZES = {COMMAND: 52, STATE: 84, HELLO: 52, WELCOME: 68}
+KEY, NUMBER = bytes(range(32)), 0x12345678
+SESSION = Session(NUMBER, Authenticator(KEY))
+u16, u32, u64 = st.integers(0, 2 ** 16 - 1), st.integers(0, 2 ** 32 - 1), st.integers(0, 2 ** 64 - 1)
 edge_finite = st.sampled_from([-0.0, 0.0, 5e-324, -5e-324, 2.2250738585072009e-308, 2.225073858507201e-308,
                                -1.7976931348623157e308, 1.7976931348623157e308])  # subnormals, the extremes
 finite = st.floats(allow_nan=False, allow_infinity=False) | edge_finite
 any_float = finite | st.sampled_from([math.nan, -math.nan, math.inf, -math.inf]) | st.floats()
 unknown_flags = st.sampled_from([1 << k for k in range(4, 32)]) | st.integers(16, 2 ** 32 - 1)
-FIELDS = ("magic", "version", "type", "values", "flags", "reserved")
+FIELDS = ("magic", "version", "type", "session", "values", "flags", "reserved", "mac")
+
+
+def _mac(data):
+    return hmac.new(KEY, data, hashlib.sha256).digest()[:16]
 
 
 def what_the_bytes_say(data, expected):
-    """(the message's fields, None) for a datagram the documentation accepts, else (None, the reason)."""
-    if len(data) != SIZES[expected]:
-        return None, "size"
-    magic, version, kind, sequence = struct.unpack_from("<IHHI", data)
+    """(the message's fields, None) for a datagram the documentation accepts in session NUMBER
+    with KEY as its key, else (None, the reason)."""
+    if len(data) < 20:
+        return None, "shorter than the 20-byte header"
+    magic, version, kind, number, sequence = struct.unpack_from("<IHHIQ", data)
     if magic != MAGIC:
         return None, "magic"
-    if version != 1:
-        return None, "version"
+    if version != 2:
+        return None, "protocol version"
+    if kind not in SIZES:
+        return None, "message type"
+    if len(data) != SIZES[kind]:
+        return None, "size"
     if kind != expected:
         return None, "message type"
-    values = struct.unpack_from("<2d" if expected == COMMAND else "<5d", data, 12)
+    if expected != WELCOME and number != (0 if expected == HELLO else NUMBER):
+        return None, "session"
+    if _mac(data[:-16]) != data[-16:]:
+        return None, "MAC"
+    if kind in (HELLO, WELCOME) and sequence:
+        return None, "not 0"
+    if kind == HELLO:
+        return (data[20:36],), None
+    if kind == WELCOME:
+        return ((number, data[20:36], data[36:52]), None) if number else (None, "session 0")
+    values = struct.unpack_from("<2d" if kind == COMMAND else "<5d", data, 20)
     if not all(map(math.isfinite, values)):
         return None, "non-finite"
-    if expected == COMMAND:
+    if kind == COMMAND:
         return (sequence, *values), None
-    flags, = struct.unpack_from("<I", data, 52)
+    flags, reserved = struct.unpack_from("<II", data, 60)
     if flags & ~0b1111:
         return None, "unknown flags"
+    if reserved:
+        return None, "reserved field"
     return (sequence, *values, flags), None
 
 
@@ -780,35 +811,41 @@ def same(a, b):
 
 def assert_decoded_as_the_bytes_say(data, expected):
     fields, reason = what_the_bytes_say(data, expected)
-    message, error = outcome(lambda: protocol.decode(data, expected), ProtocolError)
+    auth = Authenticator(KEY)
+    message, error = outcome(lambda: protocol.decode(data, expected, auth, 0 if expected == HELLO else NUMBER),
+                             ProtocolError)
     if error is not None:
         assert fields is None, f"refused a valid datagram: {error}"
         assert reason in str(error), f"refused for {error}; the reason is its {reason}"
         return
     assert fields is not None, f"decoded {message} from a datagram with a bad {reason}"
-    assert type(message) is (Command if expected == COMMAND else State)
     assert same(astuple(message), fields), (message, fields)
-    encoded = (protocol.encode_command if expected == COMMAND else protocol.encode_state)(message)
-    # bytes 56..59 of a STATE are "reserved, zero"; decode ignores them, so they do not come back
-    assert encoded == (data if expected == COMMAND else data[:56] + bytes(4))
+    encoders = {COMMAND: lambda m: protocol.encode_command(SESSION, m),
+                STATE: lambda m: protocol.encode_state(SESSION, m),
+                HELLO: lambda m: protocol.encode_hello(auth, m), WELCOME: lambda m: protocol.encode_welcome(auth, m)}
+    assert encoders[expected](message) == data
 
 
 @st.composite
 def datagrams(draw):
-    """(datagram, expected type) from random header fields, floats and flags: a valid message
-    with none, one or a few of its fields given any value."""
-    kind = draw(st.sampled_from([COMMAND, STATE]))
+    """(datagram, expected type) from random header fields, floats and flags, MACed with KEY: a
+    valid message with none, one or a few of its fields (its MAC among them) given any value."""
+    kind = draw(st.sampled_from(sorted(SIZES)))
     wild = draw(st.sets(st.sampled_from(FIELDS), max_size=3))
-    header = (draw(u32) if "magic" in wild else MAGIC, draw(u16) if "version" in wild else 1,
-              draw(u16) if "type" in wild else kind, draw(u32))
-    values = [draw(any_float if "values" in wild else finite) for _ in range(2 if kind == COMMAND else 5)]
-    if kind == COMMAND:
-        data = struct.pack("<IHHIdd", *header, *values)
+    number = draw(u32) if "session" in wild else (0 if kind == HELLO else NUMBER)
+    header = struct.pack("<IHHIQ", draw(u32) if "magic" in wild else MAGIC, draw(u16) if "version" in wild else 2,
+                         draw(u16) if "type" in wild else kind, number, draw(u64))
+    if kind in (HELLO, WELCOME):
+        body = draw(st.binary(min_size=16 * (kind - 2), max_size=16 * (kind - 2)))
     else:
-        flags = draw(unknown_flags | u32) if "flags" in wild else draw(st.integers(0, 15))
-        data = struct.pack("<IHHIdddddI", *header, *values, flags)
-        data += draw(st.binary(min_size=4, max_size=4)) if "reserved" in wild else bytes(4)
-    expected = draw(st.sampled_from([kind, kind, kind, COMMAND + STATE - kind]))  # mostly the type sent
+        values = [draw(any_float if "values" in wild else finite) for _ in range(2 if kind == COMMAND else 5)]
+        body = struct.pack(f"<{len(values)}d", *values)
+        if kind == STATE:
+            flags = draw(unknown_flags | u32) if "flags" in wild else draw(st.integers(0, 15))
+            body += struct.pack("<II", flags, draw(u32) if "reserved" in wild else 0)
+    data = header + body
+    data += draw(st.binary(min_size=16, max_size=16)) if "mac" in wild else _mac(data)
+    expected = draw(st.sampled_from([kind, kind, kind, *sorted(SIZES)]))  # mostly the type sent
     return data, expected
 
 
@@ -818,16 +855,25 @@ def test_a_datagram_of_any_fields_decodes_to_those_fields_or_is_refused_with_the
     assert_decoded_as_the_bytes_say(*datagram)
 
 
+def _valid(draw, kind):
+    if kind == COMMAND:
+        return protocol.encode_command(SESSION, draw(st.builds(Command, u64, finite, finite)))
+    if kind == STATE:
+        return protocol.encode_state(SESSION, draw(st.builds(State, u64, finite, finite, finite, finite, finite,
+                                                             st.integers(0, 15))))
+    nonce = st.binary(min_size=16, max_size=16)
+    if kind == HELLO:
+        return protocol.encode_hello(SESSION.auth, protocol.Hello(draw(nonce)))
+    return protocol.encode_welcome(SESSION.auth, protocol.Welcome(draw(st.integers(1, 2 ** 32 - 1)), draw(nonce),
+                                                                  draw(nonce)))
+
+
 @st.composite
 def damaged_datagrams(draw):
-    """(datagram, expected type): a valid COMMAND or STATE with bits flipped, bytes overwritten,
-    cut or added."""
-    if draw(st.booleans()):
-        kind, data = COMMAND, protocol.encode_command(draw(st.builds(Command, u32, finite, finite)))
-    else:
-        kind, data = STATE, protocol.encode_state(draw(st.builds(State, u32, finite, finite, finite, finite, finite,
-                                                                 st.integers(0, 15))))
-    return draw(mutated_bytes(data, max_edits=3)), draw(st.sampled_from([kind, kind, kind, COMMAND + STATE - kind]))
+    """(datagram, expected type): a valid message with bits flipped, bytes overwritten, cut or added."""
+    kind = draw(st.sampled_from(sorted(SIZES)))
+    data = draw(mutated_bytes(_valid(draw, kind), max_edits=3))
+    return data, draw(st.sampled_from([kind, kind, kind, *sorted(SIZES)]))
 
 
 @settings(FUZZ, max_examples=600)
@@ -836,6 +882,79 @@ def test_a_damaged_valid_datagram_decodes_to_what_its_bytes_say_or_is_refused_wi
     assert_decoded_as_the_bytes_say(*datagram)
 
 
-# The emulator's receive path (testbed.emulator.Emulator._handle) and the bridge's
-# (fmu_testbed.crane_testbed.CraneTestbed._exchange) cannot be called without a socket, so they
-# are not fuzzed here; tests/test_emulator.py sends random bytes through the emulator's handler.
+# The receivers themselves, the testbed's (testbed.receiver.Receiver, which the emulator serves)
+# and the bridge's (testbed.link.Link.answer), are fed 100,000 random and 100,000 mutated
+# datagrams each: a plain seeded generator, not hypothesis, for the count. The C receiver gets the
+# same from tests/test_c_testbed.py, built with AddressSanitizer.
+RECEIVER_FUZZ = 100_000
+SENDER = ("127.0.0.1", 9)
+
+
+def _random_datagram(rng):
+    """Random bytes, or (half the time) a well-formed header of a random type and its size, so that
+    the MAC check is reached."""
+    if rng.random() < 0.5:
+        return rng.randbytes(rng.randrange(0, 161))
+    kind = rng.choice(sorted(SIZES))
+    number = rng.choice([0, NUMBER, rng.getrandbits(32)])
+    return struct.pack("<IHHIQ", MAGIC, 2, kind, number, rng.getrandbits(64)) + rng.randbytes(SIZES[kind] - 20)
+
+
+def _mutated(rng, data):
+    """``data`` changed by 1 to 4 bit flips, byte sets, truncations or extensions (never unchanged)."""
+    original, data = data, bytearray(data)
+    while bytes(data) == original:
+        for _ in range(rng.randint(1, 4)):
+            edit, at = rng.randrange(4), rng.randrange(max(1, len(data)))
+            if edit == 0 and data:
+                data[at] ^= 1 << rng.randrange(8)
+            elif edit == 1 and data:
+                data[at] = rng.randrange(256)
+            elif edit == 2:
+                del data[at:]
+            else:
+                data += rng.randbytes(rng.randint(1, 16))
+    return bytes(data)
+
+
+def test_the_testbeds_receiver_acts_on_no_random_or_mutated_datagram():
+    rng = random.Random(31)
+    receiver = Receiver(KEY)
+    bridge = Authenticator(KEY)
+    welcome = receiver.handle(protocol.encode_hello(bridge, protocol.Hello(b"h" * 16)), SENDER)[1]
+    session = Session.derive(KEY, protocol.decode(welcome, WELCOME, bridge))
+    assert receiver.handle(protocol.encode_command(session, Command(1, 0.005, 1.0)), SENDER)[0] == "command"
+    acted = 0
+    for _ in range(RECEIVER_FUZZ):
+        acted += receiver.handle(_random_datagram(rng), SENDER) is not None
+    for k in range(RECEIVER_FUZZ):
+        # a fresh valid command (the next sequence number) or HELLO (a new nonce), changed
+        valid = (protocol.encode_command(session, Command(2 + k, 0.005 * k, rng.uniform(-50, 50))) if k % 2 else
+                 protocol.encode_hello(bridge, protocol.Hello(rng.randbytes(16))))
+        acted += receiver.handle(_mutated(rng, valid), SENDER) is not None
+    assert acted == 0
+    assert sum(receiver.counters[kind] for kind in DROPS) == 2 * RECEIVER_FUZZ
+    assert receiver.counters["handshakes"] == 1
+    # and it still acts on the next valid command: nothing above moved its session on
+    assert receiver.handle(protocol.encode_command(session, Command(2, 0.01, 1.0)), SENDER)[0] == "command"
+
+
+def test_the_bridges_receiver_takes_no_random_or_mutated_datagram():
+    rng = random.Random(32)
+    link = Link("127.0.0.1", 9)
+    link.session, link.sequence = SESSION, 5
+    taken = []
+
+    def receive(data):
+        try:
+            taken.append(link.answer(data, 5))
+        except ProtocolError:
+            pass
+    for _ in range(RECEIVER_FUZZ):
+        receive(_random_datagram(rng))
+    for k in range(RECEIVER_FUZZ):
+        valid = protocol.encode_state(SESSION, State(5, 0.005 * k, rng.uniform(-1, 1), 0.1, 0.0, 0.0, 0))
+        receive(_mutated(rng, valid))
+    link.close()
+    assert taken == []
+    assert link.answer(valid, 5).sequence == 5  # the unchanged datagram is taken

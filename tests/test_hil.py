@@ -51,9 +51,12 @@ def test_lockstep_loop_reaches_the_target_from_encoder_positions(emulator, tmp_p
     run = results(tmp_path / "results.csv")
     assert np.all(run["plant.x_dot"] == 0.0)  # an encoder-only testbed: the controller estimated them
     # initialization, 4000 steps, the zero force of fmi2Terminate, and a retry for any answer
-    # that came later than 0.5 s (none on an idle machine), which the lockstep clock repeats
-    assert server.counters["answered"] == 4002 + server.counters["repeated"]
-    assert run["plant.lost_answers"][-1] == server.counters["repeated"]
+    # that came later than 0.5 s (none on an idle machine); the lockstep clock answers a retry
+    # and the final zero force (both at a time it has reached) with the same measurement
+    lost = run["plant.lost_answers"][-1]
+    assert server.counters["answered"] == 4002 + lost
+    assert server.counters["repeated"] == 1 + lost
+    assert server.counters["handshakes"] == 1
 
 
 def test_ten_percent_lost_answers_are_survived_and_counted(emulator, tmp_path):
@@ -83,13 +86,13 @@ def test_a_silent_testbed_stops_the_run_with_a_clear_error_keeping_the_rows(emul
 
 
 class _JunkFirst(Emulator):
-    """A lockstep emulator that sends random datagrams and stale answers before each real one."""
+    """A lockstep emulator that sends random datagrams and stale (authentic) answers before each real one."""
 
     def _send(self, state, address):
         for _ in range(3):
             self.socket.sendto(self.random.randbytes(self.random.choice([0, 12, 28, 59, 60, 61, 200])), address)
-        stale = protocol.State((state.sequence - 1) % 2 ** 32, 0.0, 9.0, 9.0, 0.0, 0.0, 0)  # an earlier sequence
-        self.socket.sendto(protocol.encode_state(stale), address)
+        stale = protocol.State(state.sequence - 1, 0.0, 9.0, 9.0, 0.0, 0.0, 0)  # an earlier sequence
+        self.socket.sendto(self.receiver.encode_state(stale), address)
         super()._send(state, address)
 
 

@@ -1,0 +1,83 @@
+"""Pre-shared key files of the testbed protocol (docs/testbed-protocol.md, "Keys").
+
+A key file holds 32 random bytes as 64 hexadecimal digits and a newline, and its owner only may
+read it: both ends refuse a file that its group or others can read, or a missing one, with the
+reason. Without a key file a link is allowed on loopback only (protocol.NO_KEY).
+"""
+import ipaddress
+import os
+import secrets
+import socket
+import stat
+
+from .protocol import KEY_SIZE, NO_KEY
+
+#: the environment variable that names the bridge's key file when its parameter key_file is empty
+KEY_FILE_VARIABLE = "GANTRY_CRANE_TESTBED_KEY"
+
+
+class KeyFileError(ValueError):
+    """A key file that cannot be used; the text says why and what to do."""
+
+
+def generate(path):
+    """Write a new key file at ``path`` (mode 0600); an existing file is never overwritten."""
+    try:
+        descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        raise KeyFileError(f"key file {path} exists already; it is not overwritten (remove it first to replace "
+                        "the key at both ends)") from None
+    except OSError as error:
+        raise KeyFileError(f"cannot write key file {path}: {error.strerror or error}") from None
+    with os.fdopen(descriptor, "w") as file:
+        file.write(secrets.token_bytes(KEY_SIZE).hex() + "\n")
+
+
+def load(path):
+    """The key [32 bytes] in the key file at ``path``; KeyFileError if it is missing, readable by its
+    group or others, or not 64 hexadecimal digits."""
+    try:
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except FileNotFoundError:
+        raise KeyFileError(f"key file {path} does not exist; make one with `crane-testbed keygen {path}` and copy "
+                        "it to both ends") from None
+    except OSError as error:
+        raise KeyFileError(f"cannot read key file {path}: {error.strerror or error}") from None
+    with os.fdopen(descriptor) as file:
+        status = os.fstat(file.fileno())
+        if not stat.S_ISREG(status.st_mode):
+            raise KeyFileError(f"key file {path} is not a regular file")
+        if status.st_mode & 0o077:
+            raise KeyFileError(f"key file {path} can be read or written by others than its owner (mode "
+                            f"{stat.S_IMODE(status.st_mode):04o}): a key others can read authenticates nothing; "
+                            f"`chmod 600 {path}`")
+        text = file.read(4 * KEY_SIZE)
+    try:
+        key = bytes.fromhex(text.strip())
+    except ValueError:
+        key = b""
+    if len(key) != KEY_SIZE:
+        raise KeyFileError(f"key file {path} does not hold {2 * KEY_SIZE} hexadecimal digits; make one with "
+                        f"`crane-testbed keygen FILE`")
+    if key == NO_KEY:
+        raise KeyFileError(f"key file {path} holds the all-zero key, which is the public key of a link without one")
+    return key
+
+
+def is_loopback(address):
+    """Whether ``address`` (numeric, or a name resolved here) is a loopback address (127.0.0.0/8, ::1)."""
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        try:
+            return ipaddress.ip_address(socket.gethostbyname(address)).is_loopback
+        except (OSError, UnicodeError):
+            return False
+
+
+def require_key_off_loopback(key, address, what):
+    """Refuse (KeyFileError) to ``what`` a non-loopback ``address`` without a key."""
+    if key is None and not is_loopback(address):
+        raise KeyFileError(f"{what} {address} without a key: it is not a loopback address, and anyone on the "
+                           "network could command the crane. Make a key file with `crane-testbed keygen FILE`, copy "
+                           "it to both ends and name it (docs/testbed-protocol.md, \"Keys\")")

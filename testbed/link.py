@@ -1,0 +1,149 @@
+"""The bridge's end of the testbed protocol: a handshake, then one COMMAND per step answered by one
+STATE, with retries (docs/testbed-protocol.md). The bridge FMU (fmu_testbed/crane_testbed.py) is
+a thin adapter around ``Link``; tests and benchmarks use it to talk to a testbed directly.
+"""
+import os
+import socket
+import time
+
+from . import keys, protocol
+
+
+class LinkError(ConnectionError):
+    """The testbed could not be reached, or did not answer; the text says what was tried."""
+
+
+class Link:
+    """A session with the testbed at ``host``:``port``.
+
+    Parameters
+    ----------
+    host, port : str, int
+        The testbed's address (a name is resolved once).
+    key : bytes or None
+        The pre-shared key (32 bytes), None for none: allowed on loopback only.
+    timeout : float
+        How long one attempt waits for its answer [s].
+    retries : int
+        Attempts after the first before a handshake or a step fails.
+    key_source : str
+        Where the key came from, for messages ("key file k.key", "no key").
+    """
+
+    def __init__(self, host, port, key=None, timeout=0.05, retries=3, key_source="no key"):
+        try:
+            address = socket.gethostbyname(host)
+        except OSError as error:
+            raise LinkError(f"testbed host {host!r} cannot be resolved: {error}") from None
+        keys.require_key_off_loopback(key, address, "the bridge does not talk to")
+        self.peer = (address, port)
+        self.auth = protocol.Authenticator(key or protocol.NO_KEY)
+        self.key_source = key_source
+        self.timeout, self.retries = timeout, retries
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.bind(("127.0.0.1" if keys.is_loopback(address) else "0.0.0.0", 0))
+        self.session = None
+        self.sequence = 0       # of the last COMMAND sent
+        self.time = 0.0         # [s] of the last COMMAND sent
+        self.lost_answers = 0   # attempts that timed out
+        self.discarded = 0      # datagrams received and dropped: invalid, foreign, stale, unauthentic
+
+    def close(self):
+        self.socket.close()
+
+    def zero_force(self):
+        """Command zero force at the last commanded time, unanswered: never leave a drive with a
+        force (a no-op before a session)."""
+        if self.session is not None:
+            try:
+                self.send(self.time, 0.0)
+            except OSError:
+                pass
+
+    def _receive(self, deadline, accept):
+        """The first datagram before ``deadline`` [monotonic s] that ``accept`` takes (it returns
+        the message, or raises ProtocolError to discard the datagram); None at the deadline."""
+        while (remaining := deadline - time.monotonic()) > 0:
+            self.socket.settimeout(remaining)
+            try:
+                data, address = self.socket.recvfrom(2048)
+            except socket.timeout:
+                return None
+            except OSError:  # e.g. ICMP port unreachable: nobody listens (yet)
+                self.refused = True
+                time.sleep(min(remaining, 0.001))
+                continue
+            try:
+                if address != self.peer:
+                    raise protocol.ProtocolError(f"from {address}, not the testbed")
+                return accept(data)
+            except protocol.ProtocolError:
+                self.discarded += 1
+        return None
+
+    def handshake(self):
+        """Open a session: HELLO and WELCOME, each attempt with a new nonce; LinkError if none is
+        answered by a valid WELCOME."""
+        self.refused = False
+        for _ in range(self.retries + 1):
+            nonce = os.urandom(protocol.NONCE_SIZE)
+            self.socket.sendto(protocol.encode_hello(self.auth, protocol.Hello(nonce)), self.peer)
+
+            def welcome(data):
+                answer = protocol.decode(data, protocol.WELCOME, self.auth)
+                if answer.bridge_nonce != nonce:
+                    raise protocol.ProtocolError("a WELCOME to another HELLO")
+                return answer
+            answer = self._receive(time.monotonic() + self.timeout, welcome)
+            if answer is not None:
+                self.session = protocol.Session.derive(self.auth.key, answer)
+                self.sequence = 0
+                return
+            self.lost_answers += 1
+        cause = ("nothing listens there (the port is closed)" if self.refused else
+                 f"no testbed runs there, or its key is not this bridge's ({self.key_source}): a testbed drops a "
+                 "HELLO it cannot authenticate, and logs why")
+        raise LinkError(f"no session with the testbed at {self.peer[0]}:{self.peer[1]}: {self.retries + 1} "
+                        f"handshakes of {self.timeout:g} s each were not answered; {cause}")
+
+    def exchange(self, t, F_a, where):
+        """Command F_a [N] for the step that ends at t [s] and return the STATE that answers it;
+        each attempt is a new COMMAND, the next sequence number. LinkError when all go unanswered."""
+        first = self.sequence + 1
+        for _ in range(self.retries + 1):
+            self.send(t, F_a)
+            answer = self._receive(time.monotonic() + self.timeout, lambda data: self.answer(data, first))
+            if answer is not None:
+                return answer
+            self.lost_answers += 1
+        raise LinkError(f"the testbed at {self.peer[0]}:{self.peer[1]} did not answer {where} "
+                        f"(commands {first} to {self.sequence}): {self.retries + 1} attempts of {self.timeout:g} s "
+                        "each; is crane-testbed (or the testbed) running there?")
+
+    def answer(self, data, first):
+        """The STATE in ``data`` if it answers one of the commands ``first`` .. the last sent, in
+        this session; ProtocolError otherwise."""
+        answer = protocol.decode(data, protocol.STATE, self.session.auth, self.session.number)
+        if not first <= answer.sequence <= self.sequence:
+            raise protocol.ProtocolError(f"the answer to command {answer.sequence}, not to this step's")
+        return answer
+
+    def send(self, t, F_a):
+        """Send one COMMAND (the next sequence number), answered or not."""
+        self.time = t
+        self.sequence += 1
+        self.socket.sendto(protocol.encode_command(self.session, protocol.Command(self.sequence, t, F_a)),
+                           self.peer)
+
+
+def load_key(key_file):
+    """(key or None, a description of where it came from): ``key_file`` if not empty, else the
+    file that GANTRY_CRANE_TESTBED_KEY names, else no key. keys.KeyFileError for a bad file."""
+    path = key_file or os.environ.get(keys.KEY_FILE_VARIABLE, "")
+    if not path:
+        return None, "no key"
+    source = f"key file {path}" + ("" if key_file else f" (from {keys.KEY_FILE_VARIABLE})")
+    try:
+        return keys.load(path), source
+    except keys.KeyFileError as error:
+        raise keys.KeyFileError(f"{error}{'' if key_file else f' (named by {keys.KEY_FILE_VARIABLE})'}") from None

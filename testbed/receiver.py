@@ -1,0 +1,89 @@
+"""The testbed's end of protocol version 2, apart from any socket: which datagram to act on, which
+to answer with a WELCOME, and which to drop and count (docs/testbed-protocol.md, "What a receiver
+drops and counts"). The emulator serves it on a UDP socket; the fuzzing tests feed it directly.
+testbed/c/receiver.c is its C twin.
+"""
+import collections
+import logging
+import secrets
+from dataclasses import dataclass
+
+from . import protocol
+
+log = logging.getLogger("crane-testbed")
+#: how many HELLO nonces a receiver remembers to refuse a replayed HELLO
+NONCES_REMEMBERED = 4096
+#: the counters of what a receiver drops, in the order of its checks
+DROPS = ("malformed", protocol.OLD_VERSION, "foreign", protocol.OTHER_SESSION, protocol.BAD_MAC, "stale")
+
+
+@dataclass
+class _Session:
+    session: protocol.Session
+    last: int = 0  # the sequence of the last COMMAND acted on
+
+
+class Receiver:
+    """Protocol state of the testbed: the pre-shared key, the current and the pending session,
+    the HELLO nonces seen, and ``counters`` (``DROPS`` and ``handshakes``)."""
+
+    def __init__(self, key=None, peer=None):
+        self.auth = protocol.Authenticator(key or protocol.NO_KEY)
+        self.peer = peer  # only datagrams from this address are served, when given
+        self.current = self.pending = None
+        self._nonces = collections.deque(maxlen=NONCES_REMEMBERED)
+        self._nonce_set = set()
+        self.counters = dict.fromkeys((*DROPS, "handshakes"), 0)
+
+    def _drop(self, kind, address, reason):
+        self.counters[kind] += 1
+        if self.counters[kind] == 1:  # the first of each kind only: a flood must not flood the log
+            log.warning("dropped a datagram from %s:%s (%s): %s; further ones are counted, not logged",
+                        address[0], address[1], kind, reason)
+
+    def handle(self, data, address):
+        """What to do with one datagram: ("welcome", datagram) to send back, ("command", Command)
+        to act on (answer with ``encode_state``), or None when it was dropped and counted."""
+        try:
+            kind, number = protocol.header(data)
+            if self.peer is not None and address != self.peer:
+                return self._drop("foreign", address, f"not from the peer {self.peer[0]}:{self.peer[1]}")
+            if kind == protocol.HELLO:
+                return self._hello(protocol.decode(data, kind, self.auth), address)
+            if kind != protocol.COMMAND:
+                raise protocol.ProtocolError(f"a {protocol.NAMES[kind]}, which a testbed does not take")
+            session = next((s for s in (self.current, self.pending) if s and s.session.number == number), None)
+            if session is None:
+                raise protocol.ProtocolError(f"session {number}, which is not this testbed's", protocol.OTHER_SESSION)
+            command = protocol.decode(data, kind, session.session.auth, number)
+        except protocol.ProtocolError as error:
+            reason = str(error)
+            if error.kind == protocol.BAD_MAC and kind == protocol.HELLO:
+                reason += " (its key is not this testbed's key, or it is a forgery)"
+            return self._drop(error.kind, address, reason)
+        if command.sequence <= session.last:
+            return self._drop("stale", address, f"command {command.sequence}, not after {session.last}")
+        if session is self.pending:
+            log.info("session %d with %s:%s", number, *address)
+            self.current, self.pending = session, None
+        session.last = command.sequence
+        return "command", command
+
+    def _hello(self, hello, address):
+        if hello.nonce in self._nonce_set:
+            return self._drop("stale", address, "a HELLO whose nonce was seen before (a replay)")
+        if len(self._nonces) == self._nonces.maxlen:
+            self._nonce_set.discard(self._nonces[0])
+        self._nonces.append(hello.nonce)
+        self._nonce_set.add(hello.nonce)
+        number = 0
+        while number in (0, self.current and self.current.session.number):
+            number = secrets.randbits(32)
+        welcome = protocol.Welcome(number, hello.nonce, secrets.token_bytes(protocol.NONCE_SIZE))
+        self.pending = _Session(protocol.Session.derive(self.auth.key, welcome))
+        self.counters["handshakes"] += 1
+        return "welcome", protocol.encode_welcome(self.auth, welcome)
+
+    def encode_state(self, state):
+        """The STATE answering a command acted on, in the current session."""
+        return protocol.encode_state(self.current.session, state)
