@@ -26,7 +26,7 @@ def generate(path):
         descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     except FileExistsError:
         raise KeyFileError(f"key file {path} exists already; it is not overwritten (remove it first to replace "
-                        "the key at both ends)") from None
+                           "the key at both ends)") from None
     except OSError as error:
         raise KeyFileError(f"cannot write key file {path}: {error.strerror or error}") from None
     with os.fdopen(descriptor, "w") as file:
@@ -37,20 +37,22 @@ def load(path):
     """The key [32 bytes] in the key file at ``path``; KeyFileError if it is missing, readable by its
     group or others, or not 64 hexadecimal digits."""
     try:
-        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+        # no link followed, and no wait on a FIFO: what is opened is checked before it is read
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
     except FileNotFoundError:
         raise KeyFileError(f"key file {path} does not exist; make one with `crane-testbed keygen {path}` and copy "
-                        "it to both ends") from None
+                           "it to both ends") from None
     except OSError as error:
         raise KeyFileError(f"cannot read key file {path}: {error.strerror or error}") from None
+    status = os.fstat(descriptor)
+    if not stat.S_ISREG(status.st_mode):
+        os.close(descriptor)
+        raise KeyFileError(f"key file {path} is not a regular file")
     with os.fdopen(descriptor) as file:
-        status = os.fstat(file.fileno())
-        if not stat.S_ISREG(status.st_mode):
-            raise KeyFileError(f"key file {path} is not a regular file")
         if status.st_mode & 0o077:
             raise KeyFileError(f"key file {path} can be read or written by others than its owner (mode "
-                            f"{stat.S_IMODE(status.st_mode):04o}): a key others can read authenticates nothing; "
-                            f"`chmod 600 {path}`")
+                               f"{stat.S_IMODE(status.st_mode):04o}): a key others can read authenticates nothing; "
+                               f"`chmod 600 {path}`")
         text = file.read(4 * KEY_SIZE)
     try:
         key = bytes.fromhex(text.strip())
@@ -58,7 +60,7 @@ def load(path):
         key = b""
     if len(key) != KEY_SIZE:
         raise KeyFileError(f"key file {path} does not hold {2 * KEY_SIZE} hexadecimal digits; make one with "
-                        f"`crane-testbed keygen FILE`")
+                           f"`crane-testbed keygen FILE`")
     if key == NO_KEY:
         raise KeyFileError(f"key file {path} holds the all-zero key, which is the public key of a link without one")
     return key
