@@ -21,7 +21,8 @@ class Variable:
     description : str
         One line for importing tools; a refusal message quotes it.
     start : float, bool or str
-        Start value; for an Enumeration the item name.
+        Start value; for an Enumeration the item name. A String may be set empty only when its
+        start value is empty (it means "none", as the bridge's key_file).
     unit : str
         A key of ``units.UNITS``; "" for Boolean and Enumeration variables.
     min, max : float
@@ -73,7 +74,7 @@ class Variable:
         if self.kind == "Boolean":
             return "true or false"
         if self.kind == "String":
-            return "a non-empty text"
+            return "a non-empty text" if self.start != "" else "a text"
         if self.kind == "Integer":
             return f"an integer in [{self.min:g}, {self.max:g}]"
         unit = "" if self.unit == "1" else f" {self.unit}"
@@ -93,6 +94,6 @@ class Variable:
             if not self.min <= value <= self.max:
                 return f"{self.name} = {value!r} refused: {self.description} must be {self.allowed()}"
         elif self.kind == "String":
-            if not value:
+            if not value and self.start != "":  # a String whose start is empty may be empty
                 return f"{self.name} = {value!r} refused: {self.description} must be {self.allowed()}"
         return None
