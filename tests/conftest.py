@@ -118,3 +118,11 @@ def fmus(tmp_path_factory):
 def fmus3(tmp_path_factory):
     """{model identifier: path} of freshly built FMI 3.0 FMUs (build_fmus.py --fmi 3)."""
     return build_fmus.build_all(tmp_path_factory.mktemp("fmus3"), log=lambda line: None, fmi="3")
+
+
+@pytest.fixture(scope="session")
+def c_testbed(tmp_path_factory):
+    """The C testbed of testbed/c/ (simulated backend) and its self-test program, built once
+    with the system C compiler (or Zig's): a c_testbed.Build."""
+    from c_testbed import build
+    return build(tmp_path_factory.mktemp("c-testbed"))
