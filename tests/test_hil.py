@@ -12,7 +12,7 @@ from cosim import scenario
 from cosim.paper.runner import RunFailed
 from cosim_helpers import results
 from fmi_instance import OK, Instance
-from testbed import protocol
+from testbed import keys, protocol
 from testbed.emulator import Emulator, Faults
 
 
@@ -126,3 +126,62 @@ def test_a_bridge_dropped_without_terminate_leaves_the_drive_at_zero_force(emula
     assert _wait_for_zero_force(server) == 0.0
     if ending == "reset":
         bridge.slave.freeInstance()
+
+
+def test_the_c_testbed_runs_e1_as_the_python_emulator(emulator, c_testbed, tmp_path):
+    """hil-e1-proposed in lockstep against testbed/c's program (simulated backend) and against the
+    Python emulator: the same crane, integrated by a C port of the same integrator, measured by
+    the same encoders, so the same run to 1e-12 (in fact to the bit)."""
+    from c_testbed import running
+    server = emulator()
+    python_run = _system(server.address[1])
+    python_run.components["plant"].parameters["timeout"] = 2.0  # no answer is late on a busy machine
+    runner.run(python_run, tmp_path / "python")
+    with running(c_testbed, "--clock", "lockstep") as testbed:
+        c_run = _system(testbed.address[1])
+        c_run.components["plant"].parameters["timeout"] = 2.0
+        runner.run(c_run, tmp_path / "c")
+    python, c = results(tmp_path / "python" / "results.csv"), results(tmp_path / "c" / "results.csv")
+    assert len(python) == len(c) == 4001
+    for name in python.dtype.names:
+        assert np.max(np.abs(python[name] - c[name])) <= 1e-12, name
+    assert testbed.counters["answered"] == server.counters["answered"] == 4002
+
+
+def _keyed_run(port, tmp_path, name, key_file):
+    system = _system(port, stop_time=0.5)
+    system.components["plant"].parameters.update(key_file=str(key_file), timeout=0.5, retries=1)
+    return runner.run(system, tmp_path / name)
+
+
+def test_a_keyed_link_needs_the_same_key_at_both_ends(emulator, tmp_path, caplog, monkeypatch):
+    right, wrong, readable = (tmp_path / f"{name}.key" for name in ("right", "wrong", "readable"))
+    for path in (right, wrong, readable):
+        keys.generate(path)
+    readable.chmod(0o640)
+    server = emulator(key=keys.load(right))
+    assert _keyed_run(server.address[1], tmp_path, "right", right)["x_f"] > 0.0
+    monkeypatch.setenv(keys.KEY_FILE_VARIABLE, str(right))  # the same key, named by the environment
+    assert _keyed_run(server.address[1], tmp_path, "environment", "")["x_f"] > 0.0
+    assert server.counters["handshakes"] == 2 and server.counters["bad_mac"] == 0
+    with pytest.raises(RunFailed) as failure:
+        _keyed_run(server.address[1], tmp_path, "wrong", wrong)
+    message = str(failure.value)
+    assert "no session with the testbed at 127.0.0.1" in message and "2 handshakes of 0.5 s each" in message
+    assert f"its key is not this bridge's (key file {wrong})" in message
+    # the testbed's end: each HELLO dropped, the first logged with the reason
+    assert server.counters["bad_mac"] == 2 and server.counters["handshakes"] == 2
+    assert "its key is not this testbed's key, or it is a forgery" in caplog.text
+    with pytest.raises(RunFailed, match=r"can be read or written by others than its owner \(mode 0640\)"):
+        _keyed_run(server.address[1], tmp_path, "readable", readable)
+    monkeypatch.setenv(keys.KEY_FILE_VARIABLE, str(tmp_path / "missing.key"))
+    with pytest.raises(RunFailed, match=f"missing.key does not exist.*named by {keys.KEY_FILE_VARIABLE}"):
+        _keyed_run(server.address[1], tmp_path, "missing", "")
+
+
+def test_the_bridge_refuses_a_testbed_off_loopback_without_a_key(tmp_path):
+    system = _system(47800, stop_time=0.5)
+    system.components["plant"].parameters["host"] = "10.255.255.254"
+    with pytest.raises(RunFailed, match="the bridge does not talk to 10.255.255.254 without a key: it is not a "
+                                        "loopback address"):
+        runner.run(system, tmp_path)
