@@ -1,23 +1,29 @@
-"""Hardware-in-the-loop benchmark (not a test): the loopback round trip to crane-testbed, and the
-lateness of real-time runs of hil-e1-proposed with and without each real-time measure, on an
-idle machine and with every core kept busy, side by side in one table.
+"""Hardware-in-the-loop benchmark (not a test): the loopback round trip to each testbed, with and
+without a flood of forgeries, and the lateness of real-time runs of hil-e1-proposed with and
+without each real-time measure, against the Python emulator and the C testbed, on an idle
+machine and with every core kept busy, side by side in one table.
 
     python bench/hil.py [--seconds 60] [--round-trips 2000] [--measures all|none,default,...]
-                        [--load idle,busy] [--no-watcher]
+                        [--testbeds python,c] [--load idle,busy] [--no-flood] [--no-watcher]
 
-Each real-time run meets a fresh ``crane-testbed --clock realtime`` in its own process, started
-with the same process measures as the master. The measures (docs/real-time.md):
+Each real-time run meets a fresh testbed in its own process, started with the same process
+measures as the master: ``crane-testbed --clock realtime`` (python) or testbed/c's program,
+built here with its simulated backend (c). The measures (docs/real-time.md):
 
     none       the collector running, normal priority, any core, pageable memory
     default    the collector collected, frozen and paused for the loop (crane-cosim's default)
-    priority   default + SCHED_FIFO for the master and the emulator (--priority)
-    pinning    default + the master on the last core, the emulator on the first (--cpu)
+    priority   default + SCHED_FIFO for the master and the testbed (--priority)
+    pinning    default + the master on the last core, the testbed on the first (--cpu)
     memory     default + both processes' memory locked after set-up (--lock-memory)
     all        default + priority + pinning + memory
 
 Before them, for each load, the floor of the machine: the same pacing loop with nothing in it
 (no FMU, no testbed), with the default measures and with priority, which shows how late this
 machine wakes, or how long it holds, a process that does nothing else.
+
+Then the runs "default, flooded" and "all, flooded": the same while bench/flood.py sends the
+testbed forged HELLOs as fast as one process can, each of which the testbed must check with an
+HMAC; the round trips are measured under that flood as well.
 
 Last, the runs "default, watched" and "all, watched": the same with ``crane-cosim watch``
 following the run in its own process (on an X server of Xvfb's where there is no display), which
@@ -30,9 +36,9 @@ faults and involuntary context switches of the master's loop.
 """
 import argparse
 import contextlib
+import json
 import os
 import re
-import socket
 import statistics
 import subprocess
 import sys
@@ -41,11 +47,14 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 import host  # noqa: E402
+from c_testbed import build  # noqa: E402
 from cosim.paper import project_fmus, runner
+from cosim.paper.runner import RunFailed  # noqa: E402
 from cosim import scenario  # noqa: E402
 from cosim.engine.realtime import Pacer, RealTime  # noqa: E402
-from testbed import protocol  # noqa: E402
+from testbed.link import Link, LinkError  # noqa: E402
 
 MEASURES = {
     "none": dict(pause_collector=False),
@@ -57,13 +66,38 @@ MEASURES = {
 }
 
 
-def _start_testbed(priority=False, cpu=None, lock_memory=False):
+HERE = Path(__file__).resolve().parent
+#: the C testbed, built once per benchmark run (main)
+C_TESTBED = None
+
+
+def _start_testbed(kind, priority=False, cpu=None, lock_memory=False):
+    """(process, port) of a real-time testbed, "python" (crane-testbed) or "c" (testbed/c)."""
     options = [*(["--priority"] if priority else []), *(["--cpu", str(cpu)] if cpu is not None else []),
                *(["--lock-memory"] if lock_memory else [])]
-    process = subprocess.Popen([sys.executable, "-m", "testbed.cli", "--port", "0", "--clock", "realtime", *options],
+    program = [str(C_TESTBED.testbed)] if kind == "c" else [sys.executable, "-m", "testbed.cli"]
+    process = subprocess.Popen([*program, "--port", "0", "--clock", "realtime", *options],
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     port = int(re.search(r":(\d+)$", process.stdout.readline().strip()).group(1))
     return process, port
+
+
+@contextlib.contextmanager
+def _flood(port, enabled=True):
+    """bench/flood.py against the testbed on ``port`` for the duration; yields a dict that gets
+    the flood's figures (sent, rate) at the end."""
+    figures = {}
+    if not enabled:
+        yield figures
+        return
+    flood = subprocess.Popen([sys.executable, str(HERE / "flood.py"), "127.0.0.1", str(port)], stdout=subprocess.PIPE,
+                             text=True)
+    try:
+        time.sleep(0.5)  # at its full rate before the measurement starts
+        yield figures
+    finally:
+        flood.terminate()
+        figures.update(json.loads(flood.communicate(timeout=30)[0]))
 
 
 @contextlib.contextmanager
@@ -78,22 +112,28 @@ def _load(kind):
             spinner.wait()
 
 
-def round_trips(count):
-    process, port = _start_testbed()
-    link = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    link.settimeout(1.0)
-    times = []
+def round_trips(kind, count, flooded=False):
+    """(sorted round-trip times [s], answers lost, the flood's figures) of ``count`` commands to a
+    real-time testbed, one per millisecond, each waiting at most the bridge's 50 ms."""
+    process, port = _start_testbed(kind)
+    link = Link("127.0.0.1", port, timeout=0.05, retries=0)
+    times, lost = [], 0
     try:
-        for k in range(count):
-            started = time.perf_counter()
-            link.sendto(protocol.encode_command(protocol.Command(k, 0.0, 0.0)), ("127.0.0.1", port))
-            protocol.decode(link.recv(2048), protocol.STATE)
-            times.append(time.perf_counter() - started)
-            time.sleep(0.001)
+        link.handshake()
+        with _flood(port, flooded) as flood:
+            for k in range(count):
+                started = time.perf_counter()
+                try:
+                    link.exchange(0.0, 0.0, "a round trip")
+                    times.append(time.perf_counter() - started)
+                except LinkError:
+                    lost += 1
+                time.sleep(0.001)
     finally:
+        link.close()
         process.kill()
     times.sort()
-    return times
+    return times, lost, flood
 
 
 @contextlib.contextmanager
@@ -118,21 +158,26 @@ def _watcher(out):
             server.kill()
 
 
-def real_time_run(seconds, measures, watched=False):
-    """The real-time figures of one run of hil-e1-proposed with the named measures, with
-    ``crane-cosim watch`` following it when ``watched``."""
+def real_time_run(seconds, measures, testbed="python", watched=False, flooded=False):
+    """The real-time figures of one run of hil-e1-proposed with the named measures against a
+    ``testbed`` ("python" or "c"), with ``crane-cosim watch`` following it when ``watched`` and
+    bench/flood.py flooding the testbed when ``flooded``."""
     options = dict(MEASURES[measures])
     pin = options.pop("pin", False)
     cores = sorted(os.sched_getaffinity(0))
-    master_core, emulator_core = (cores[-1], cores[0]) if pin and len(cores) > 1 else (None, None)
-    process, port = _start_testbed(options.get("priority", False), emulator_core, options.get("lock_memory", False))
+    master_core, testbed_core = (cores[-1], cores[0]) if pin and len(cores) > 1 else (None, None)
+    process, port = _start_testbed(testbed, options.get("priority", False), testbed_core,
+                                   options.get("lock_memory", False))
     try:
         system = scenario.load("hil-e1-proposed", project_fmus.resolve)
         system.components["plant"].parameters["port"] = port
         system.stop_time = seconds
-        with tempfile.TemporaryDirectory() as out:
+        with tempfile.TemporaryDirectory() as out, _flood(port, flooded):
             with _watcher(out) if watched else contextlib.nullcontext():
-                return runner.run(system, out, real_time=RealTime(cpu=master_core, **options))["real_time"]
+                try:
+                    return runner.run(system, out, real_time=RealTime(cpu=master_core, **options))["real_time"]
+                except RunFailed as failure:
+                    return failure
     finally:
         process.kill()
 
@@ -151,18 +196,25 @@ def floor_run(seconds, measures):
     return pacer.figures()
 
 
-def _row(load, label, figures):
-    print(f"| {load} | {label} | {figures['overruns']} | {figures['overruns_from_work']} | "
+def _row(load, testbed, label, figures):
+    if isinstance(figures, RunFailed):  # a testbed that lost too many answers: the run stopped
+        print(f"| {load} | {testbed} | {label} | {str(figures).splitlines()[0].split(': ', 1)[1]} |", flush=True)
+        return
+    print(f"| {load} | {testbed} | {label} | {figures['overruns']} | {figures['overruns_from_work']} | "
           f"{figures['lateness_p99'] * 1e6:.1f} | {figures['lateness_max'] * 1e6:.1f} | {figures['work_p99'] * 1e6:.0f} | "
           f"{figures['work_max'] * 1e6:.0f} | {figures['page_faults']} | {figures['involuntary_switches']} |", flush=True)
 
 
 def main():
+    global C_TESTBED
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--round-trips", type=int, default=2000)
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--measures", default="all", help=f"comma-separated, of {', '.join(MEASURES)}; or all")
+    parser.add_argument("--testbeds", default="python,c", help="python (crane-testbed), c (testbed/c) or both")
     parser.add_argument("--load", default="idle,busy", help="idle, busy or both")
+    parser.add_argument("--flood", action=argparse.BooleanOptionalAction, default=True,
+                        help="also measure round trips and run default and all under a flood of forgeries")
     parser.add_argument("--watcher", action=argparse.BooleanOptionalAction, default=True,
                         help="also run default and all with crane-cosim watch following the run (needs a display or Xvfb)")
     args = parser.parse_args()
@@ -170,31 +222,47 @@ def main():
     unknown = [name for name in chosen if name not in MEASURES]
     if unknown:
         parser.error(f"unknown measures {', '.join(unknown)}; they are {', '.join(MEASURES)}")
+    testbeds = args.testbeds.split(",")
+    if not set(testbeds) <= {"python", "c"}:
+        parser.error(f"--testbeds {args.testbeds!r}: expected python, c or python,c")
     print(f"machine: {host.describe()}")
-    times = round_trips(args.round_trips)
-    p = lambda q: times[min(len(times) - 1, int(q * len(times)))] * 1e6  # noqa: E731
-    print(f"loopback round trip to crane-testbed (realtime), {len(times)} commands:")
-    print(f"  p50 {p(0.5):7.1f} us   p99 {p(0.99):7.1f} us   max {times[-1] * 1e6:7.1f} us   "
-          f"mean {statistics.mean(times) * 1e6:.1f} us")
+    workspace = tempfile.TemporaryDirectory()
+    if "c" in testbeds:
+        C_TESTBED = build(Path(workspace.name))
+    print("loopback round trips to each real-time testbed, one command a millisecond:")
+    for testbed in testbeds:
+        for flooded in (False, True) if args.flood else (False,):
+            times, lost, flood = round_trips(testbed, args.round_trips, flooded)
+            p = lambda q: times[min(len(times) - 1, int(q * len(times)))] * 1e6  # noqa: E731
+            under = f", flood of {flood['rate']:,.0f} forged HELLOs/s" if flooded else ""
+            print(f"  {testbed:6} {len(times)} answered, {lost} lost (50 ms){under}: p50 {p(0.5):7.1f} us   "
+                  f"p99 {p(0.99):7.1f} us   max {times[-1] * 1e6:7.1f} us   mean {statistics.mean(times) * 1e6:.1f} us",
+                  flush=True)
     loads = args.load.split(",")
-    runs = [(load, measures) for load in loads for measures in chosen]
     print(f"\nreal-time runs of {args.seconds:g} s at 5 ms ({int(args.seconds / 0.005) + 1} points) each: "
-          f"the pacing loop alone (floor), then hil-e1-proposed against crane-testbed\n")
-    print("| load | measures | overruns | of them slow work | lateness p99 [us] | lateness max [us] | work p99 [us] | "
-          "work max [us] | page faults | involuntary switches |\n|---|---|---|---|---|---|---|---|---|---|")
+          f"the pacing loop alone (floor), then hil-e1-proposed against each testbed\n")
+    print("| load | testbed | measures | overruns | of them slow work | lateness p99 [us] | lateness max [us] | "
+          "work p99 [us] | work max [us] | page faults | involuntary switches |\n|---|---|---|---|---|---|---|---|---|---|---|")
     for load in loads:
         for measures in ("default", "priority"):
             with _load(load):
-                _row(load, f"floor, {measures}", floor_run(args.seconds, measures))
-    for load, measures in runs:
-        with _load(load):
-            _row(load, measures, real_time_run(args.seconds, measures))
-    if args.watcher:
-        # crane-cosim watch beside the run (its own process, reading results.csv): the same runs
+                _row(load, "none", f"floor, {measures}", floor_run(args.seconds, measures))
+    for load in loads:
+        for measures in chosen:
+            for testbed in testbeds:
+                with _load(load):
+                    _row(load, testbed, measures, real_time_run(args.seconds, measures, testbed))
+    for extra, enabled in (("flooded", args.flood), ("watched", args.watcher)):
+        if not enabled:
+            continue
         for load in loads:
             for measures in ("default", "all"):
-                with _load(load):
-                    _row(load, f"{measures}, watched", real_time_run(args.seconds, measures, watched=True))
+                for testbed in testbeds if extra == "flooded" else testbeds[:1]:
+                    with _load(load):
+                        _row(load, testbed, f"{measures}, {extra}",
+                             real_time_run(args.seconds, measures, testbed, watched=extra == "watched",
+                                           flooded=extra == "flooded"))
+    workspace.cleanup()
 
 
 if __name__ == "__main__":
