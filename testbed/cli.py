@@ -145,8 +145,8 @@ def main(argv=None):
     # before serve() starts the 1 kHz thread, which inherits the scheduling class and the core
     for warning in prepare_process(args.priority, args.cpu, args.lock_memory)[1]:
         print(f"crane-testbed: {warning}", file=sys.stderr, flush=True)
-    print(f"crane-testbed: {'key file ' + args.key if args.key else 'no key (loopback only)'}", file=sys.stderr)
     print(f"crane-testbed: {args.clock} emulator listening on {emulator.address[0]}:{emulator.address[1]}", flush=True)
+    print(f"crane-testbed: {'key file ' + args.key if args.key else 'no key (loopback only)'}", file=sys.stderr, flush=True)
     try:
         emulator.serve()
     except KeyboardInterrupt:
