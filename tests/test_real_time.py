@@ -183,9 +183,9 @@ def testbed():
     def start(*options):
         process = subprocess.Popen([sys.executable, "-m", "testbed.cli", "--port", "0", "--clock", "realtime", *options],
                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        started.append(process)  # stopped after the test even when its first line is not the expected one
         line = process.stdout.readline()
         port = int(re.search(r":(\d+)$", line.strip()).group(1))
-        started.append(process)
         return process, port
     yield start
     for process in started:
