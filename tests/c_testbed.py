@@ -51,9 +51,9 @@ def _runs(command, source, *flags):
         return built.returncode == 0 and subprocess.run([program], capture_output=True, env=environment()).returncode == 0
 
 
-def build(folder, sanitize=False, hardware=None):
+def build(folder, sanitize=False, hardware=None, source=SOURCE):
     """``make -C testbed/c BUILD=folder`` (with SANITIZE=1 if ``sanitize``, HARDWARE=``hardware``, a
-    rig's C file): a Build. Skips the test without OpenSSL 3's headers, or, for ``sanitize``, without a
+    rig's C file; from another copy of testbed/c with ``source``): a Build. Skips the test without OpenSSL 3's headers, or, for ``sanitize``, without a
     compiler that links the sanitizers."""
     command = compiler()
     if not _runs(command, "#include <openssl/evp.h>\n"
@@ -63,7 +63,7 @@ def build(folder, sanitize=False, hardware=None):
     if sanitize and not _runs(command, "int main(void) { return 0; }\n", "-fsanitize=address,undefined"):
         pytest.skip(f"{command} cannot link AddressSanitizer and UndefinedBehaviorSanitizer "
                     "(-fsanitize=address,undefined)")
-    made = subprocess.run(["make", f"-j{os.cpu_count() or 1}", "-C", str(SOURCE), f"BUILD={folder}", f"CC={command}",
+    made = subprocess.run(["make", f"-j{os.cpu_count() or 1}", "-C", str(source), f"BUILD={folder}", f"CC={command}",
                            *(["SANITIZE=1"] if sanitize else []), *([f"HARDWARE={hardware}"] if hardware else [])],
                           capture_output=True, text=True)
     assert made.returncode == 0, f"make failed:\n{made.stdout}{made.stderr}"

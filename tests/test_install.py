@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from c_testbed import build
+
 from cosim_helpers import cosim
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -151,6 +153,8 @@ def test_every_command_works_from_the_installed_package(dists, tmp_path, kind):
     assert "1 of 1 claims of the paper hold" in run("report", "--config", "mini.toml", "--out", "report")
     done = subprocess.run([python, "-m", "cosim", "list"], capture_output=True, text=True, cwd=work, env=env)
     assert done.returncode == 0 and "e1-proposed" in done.stdout
+    keygen = subprocess.run(["crane-testbed", "keygen", "rig.key"], capture_output=True, text=True, cwd=work, env=env)
+    assert keygen.returncode == 0 and (work / "rig.key").stat().st_mode & 0o777 == 0o600, keygen.stderr
     for made in ("e1/results.csv", "e1.gif", "e1.ssp", "e1.fmu", "fmus/CranePlant.fmu", "fit/identified.json",
                  "report/report.md", "report/fig7-e1-proposed.png"):
         assert (work / made).is_file(), made
@@ -158,6 +162,19 @@ def test_every_command_works_from_the_installed_package(dists, tmp_path, kind):
     assert {p.name for p in fmu_cache.glob("*.fmu")} >= {"CranePlant.fmu", "CraneController.fmu", "EnergyController.fmu"}
     assert _installed(site) == before
     assert not (site / "build").exists()
+
+
+def test_the_c_testbed_builds_from_the_wheels_copy_of_its_sources(dists, tmp_path):
+    """A rig owner with the package installed has testbed/c's sources, and they build (into a
+    folder of the user's, never the installation)."""
+    wheel, _, _ = dists
+    with zipfile.ZipFile(wheel) as archive:
+        members = [name for name in archive.namelist() if name.startswith("testbed/c/")]
+        archive.extractall(tmp_path / "site", members)
+    assert {Path(name).name for name in members} >= {"Makefile", "README.md", "hardware.h", "hardware_sim.c",
+                                                     "crane_testbed.c", "protocol.c", "receiver.c", "selftest.c"}
+    programs = build(tmp_path / "out", source=tmp_path / "site" / "testbed" / "c")
+    assert programs.testbed.is_file() and programs.selftest.is_file()
 
 
 def test_an_installed_package_builds_into_the_users_cache_and_names_one_it_cannot_write(dists, tmp_path):
