@@ -8,6 +8,7 @@ A raw socket needs root (CAP_NET_RAW): the suite runs as root in CI; elsewhere t
 skipped with a message."""
 import json
 import os
+import socket
 import subprocess
 import sys
 import threading
@@ -24,8 +25,28 @@ from testbed.emulator import Emulator
 
 HERE = Path(__file__).resolve().parent
 TESTBED_HOST = "127.0.0.2"
-pytestmark = pytest.mark.skipif(os.geteuid() != 0, reason="forging source addresses needs a raw socket, i.e. root "
-                                                           "(CAP_NET_RAW): run the suite as root, as CI does")
+
+
+def _why_not():
+    """Why this machine cannot forge on loopback (None when it can): a raw socket and a capture
+    on ``lo`` need root (CAP_NET_RAW), and the testbed's address must be one of this machine's."""
+    if os.geteuid() != 0:
+        return "forging source addresses needs a raw socket, i.e. root (CAP_NET_RAW): run the suite as root, as CI does"
+    try:
+        socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW).close()
+        capture = socket.socket(socket.AF_PACKET, socket.SOCK_DGRAM, socket.htons(0x0800))
+        capture.bind(("lo", 0))
+        capture.close()
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        probe.bind((TESTBED_HOST, 0))
+        probe.close()
+    except (OSError, AttributeError) as error:  # AttributeError: no AF_PACKET (not Linux)
+        return f"this machine cannot forge datagrams on loopback ({error}): a raw socket, a capture on lo and " \
+               f"{TESTBED_HOST} are needed"
+    return None
+
+
+pytestmark = pytest.mark.skipif(_why_not() is not None, reason=str(_why_not()))
 
 
 def _run(port, folder):
