@@ -196,14 +196,15 @@ def header(data):
     return kind, session
 
 
-def decode(data, expected, auth, session=0):
+def decode(data, expected, auth, session=0, parsed=None):
     """The message in ``data`` if it is a valid message of type ``expected`` of ``session`` (0 for
-    a HELLO; a WELCOME's session is its content), MACed by ``auth``.
+    a HELLO; a WELCOME's session is its content), MACed by ``auth``. ``parsed`` is what
+    ``header(data)`` returned, for a receiver that has read the header already.
 
     Raises ProtocolError for a wrong size, magic, version or type, another session, a MAC that
     does not match, a non-finite value, unknown flags or a WELCOME's session 0.
     """
-    kind, number = header(data)
+    kind, number = parsed or header(data)
     if kind != expected:
         raise ProtocolError(f"message type {kind} ({NAMES[kind]}), expected {expected} ({NAMES[expected]})")
     if expected != WELCOME and number != session:

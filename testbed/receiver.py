@@ -49,13 +49,13 @@ class Receiver:
             if self.peer is not None and address != self.peer:
                 return self._drop("foreign", address, f"not from the peer {self.peer[0]}:{self.peer[1]}")
             if kind == protocol.HELLO:
-                return self._hello(protocol.decode(data, kind, self.auth), address)
+                return self._hello(protocol.decode(data, kind, self.auth, parsed=(kind, number)), address)
             if kind != protocol.COMMAND:
                 raise protocol.ProtocolError(f"a {protocol.NAMES[kind]}, which a testbed does not take")
             session = next((s for s in (self.current, self.pending) if s and s.session.number == number), None)
             if session is None:
                 raise protocol.ProtocolError(f"session {number}, which is not this testbed's", protocol.OTHER_SESSION)
-            command = protocol.decode(data, kind, session.session.auth, number)
+            command = protocol.decode(data, kind, session.session.auth, number, parsed=(kind, number))
         except protocol.ProtocolError as error:
             reason = str(error)
             if error.kind == protocol.BAD_MAC and kind == protocol.HELLO:
