@@ -12,7 +12,7 @@ counts as an abort when it ends by a signal (SIGABRT of glibc's "corrupted doubl
 SIGSEGV) and as a failure when it exits with another non-zero status; a run that ends well but
 prints a heap-corruption message counts as an abort too. Prints the counts, the signals, the
 first messages, the wall time, and the machine. The figures belong to the machine that measured
-them. The cause, and its fix: fmu_framework/native/exit_guard.c; the test: tests/test_exit.py.
+them. The cause, and its fix: fmu_framework/native/runtime/exit_guard.c; the test: tests/test_exit.py.
 """
 import argparse
 import multiprocessing

@@ -317,7 +317,7 @@ def entry():
     The command used to end with ``os._exit`` to skip the interpreter's teardown, after which
     pythonfmu's library aborted now and then ("corrupted double-linked list"); the cause, the
     library's state released twice at exit, is mended by the status layer's exit guard
-    (fmu_framework/native/exit_guard.c), so the command exits as any Python program does.
+    (fmu_framework/native/runtime/exit_guard.c), so the command exits as any Python program does.
     """
     sys.exit(main())
 

@@ -4,15 +4,15 @@ The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in `
 
     modelDescription.xml              pythonfmu's XML completed (model_description.py);
                                       FMI 3.0: written whole (model_description3.py)
-    binaries/linux64/<Model>.so       the status layer (native/status_layer.c, with what both
-                                      versions' layers share, native/layer_common.c, and the
-                                      guard of pythonfmu's exit, native/exit_guard.c), which loads
+    binaries/linux64/<Model>.so       the status layer (native/layers/status_layer.c, with what both
+                                      versions' layers share, native/layers/layer_common.c, and the
+                                      guard of pythonfmu's exit, native/runtime/exit_guard.c), which loads
     binaries/linux64/pythonfmu-export.so   pythonfmu's own export library
     binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows
                                       (FMI 3.0: binaries/x86_64-linux and x86_64-windows, the
-                                      layer native/status_layer3.c and pythonfmu3's library)
+                                      layer native/layers/status_layer3.c and pythonfmu3's library)
     resources/python-runtime.txt      the Python the build ran in, for a host that has none
-                                      (native/python_runtime.c reads it); a self-contained
+                                      (native/runtime/python_runtime.c reads it); a self-contained
                                       FMU's also names the Python packed in it (packing.py:
                                       binaries/<platform>/libpython..., python3.X/, and
                                       resources/packed-python.json)
@@ -56,6 +56,8 @@ from . import model_description, model_description3, packing
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
+#: the native code by concern: the FMI status layers, and the Python runtime they bring up
+LAYERS, RUNTIME = NATIVE / "layers", NATIVE / "runtime"
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 
 #: the project's packages, whose absolute imports are made relative when packed
@@ -102,8 +104,8 @@ class Version:
     @property
     def native_sources(self):
         """The status layer's sources, compiled into one library per platform."""
-        return (self.layer, NATIVE / "layer_common.c", NATIVE / "layer_common.h", NATIVE / "python_runtime.c",
-                NATIVE / "python_runtime.h", NATIVE / "exit_guard.c", NATIVE / "exit_guard.h")
+        return (self.layer, LAYERS / "layer_common.c", LAYERS / "layer_common.h", RUNTIME / "python_runtime.c",
+                RUNTIME / "python_runtime.h", RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h")
 
     def export_library(self, platform):
         """The runtime's export library for a platform, from its wheel."""
@@ -114,13 +116,13 @@ class Version:
 VERSIONS = {
     "2": Version("2", "fmi2.py", pythonfmu,
                  ("fmi2slave.py", "enums.py", "variables.py", "logmsg.py", "default_experiment.py", "_version.py"),
-                 NATIVE / "status_layer.c",
+                 LAYERS / "status_layer.c",
                  {"linux64": (*_LINUX, "libpythonfmu-export.so", "linux64"),
                   "win64": (*_WINDOWS, "pythonfmu-export.dll", "win64")}),
     "3": Version("3", "fmi3.py", pythonfmu3,
                  ("fmi3slave.py", "enums.py", "variables.py", "variable_types.py", "unit.py", "logmsg.py",
                   "default_experiment.py", "cosimulation.py", "modelexchange.py", "_version.py"),
-                 NATIVE / "status_layer3.c",
+                 LAYERS / "status_layer3.c",
                  {"x86_64-linux": (*_LINUX, "libpythonfmu-export.so", "x86_64-linux"),
                   "x86_64-windows": (*_WINDOWS, "pythonfmu-export.dll", "x86_64-windows")}),
 }
@@ -238,7 +240,7 @@ def python_record():
     library and home, for the FMU's binary in a host that has no Python) and the versions the
     packed runtime runs on."""
     platform = {"linux": "linux64", "win32": "win64"}.get(sys.platform, sys.platform)
-    lines = ["# The Python the FMU was built with, for a host that has none (see native/python_runtime.c)",
+    lines = ["# The Python the FMU was built with, for a host that has none (see native/runtime/python_runtime.c)",
              f"platform {platform}", f"version {sys.version_info.major}.{sys.version_info.minor}",
              f"home {sys.base_prefix}"]
     if platform == "linux64" and sysconfig.get_config_var("Py_ENABLE_SHARED"):
@@ -291,9 +293,9 @@ def build_platform(version):
 
 
 def packed_starter(installation, platform, cache, version):
-    """native/packed_python.c compiled against ``installation``'s headers, once per Python into
+    """native/runtime/packed_python.c compiled against ``installation``'s headers, once per Python into
     ``cache``."""
-    source = NATIVE / "packed_python.c"
+    source = RUNTIME / "packed_python.c"
     target, suffix, flags, *_ = version.platforms[platform]
     digest = hashlib.sha256(source.read_bytes() + str(installation.include).encode()
                             + platform.encode()).hexdigest()[:16]

@@ -8,7 +8,7 @@ writes the same numbers into the XML.
 
 pythonfmu3 drops the start time of fmi3EnterInitializationMode and does not tell the model
 which interface it was instantiated for or which mode of model exchange it is in. The status
-layer (native/status_layer3.c), which sees those calls, tells it through two value references
+layer (native/layers/status_layer3.c), which sees those calls, tells it through two value references
 that the modelDescription does not declare and that the layer refuses from an importer:
 ``START_TIME_REFERENCE`` (fmi3SetFloat64: the start time [s]) and ``MODE_REFERENCE``
 (fmi3SetInt32: one of ``MODES``).

@@ -8,7 +8,7 @@ versions: it checks each value the importer sets (type, causality, variability i
 mode, finiteness, the declared range) and refuses a bad one with a log line at status error,
 which the native status layer turns into fmi2Error or fmi3Error. A step that cannot be computed
 is answered with Discard. The order of the calls themselves is checked by the status layers
-(native/status_layer.c, native/status_layer3.c) before they get here.
+(native/layers/status_layer.c, native/layers/status_layer3.c) before they get here.
 
 The model classes subclass this one alone and know no FMI version. The FMU's class is a model
 class joined with one version's slave, ``fmi2.Fmi2Slave`` or ``fmi3.Fmi3Slave``, which supply

@@ -11,7 +11,7 @@
     binaries/<platform>/python3.X/libs/         linux: the shared libraries those need beyond the
                                                  C library (libffi for _ctypes), loaded first
     binaries/<platform>/python3.X/start.so      starts the interpreter isolated
-                                                 (native/packed_python.c, built against this
+                                                 (native/runtime/packed_python.c, built against this
                                                  Python's headers)
     resources/packed-python.json                what was packed: the version, every file with
                                                  its size and hash, the modules, the glibc floor
@@ -20,7 +20,7 @@ The modules are found by running the model's FMU through its own binary in a bar
 (probe.py), not from a list: whatever the interpreter, pythonfmu and the model import is packed,
 and nothing of site-packages (the FMU carries its own packages in resources/). The binary looks
 for this runtime after a Python already in the process and GANTRY_CRANE_FMUS_PYTHON, before the
-build's own Python (native/python_runtime.c); resources/python-runtime.txt names it.
+build's own Python (native/runtime/python_runtime.c); resources/python-runtime.txt names it.
 
 The selection works on a description of an installation (``Installation``), so that a Windows
 install's layout (python3X.dll, Lib/, DLLs/*.pyd) takes the same path as a Linux one: only the
@@ -304,7 +304,7 @@ def _zipped_standard_library(selection):
 
 
 def starter(installation, destination, compile_c):
-    """Compile native/packed_python.c against ``installation``'s headers into ``destination``
+    """Compile native/runtime/packed_python.c against ``installation``'s headers into ``destination``
     with ``compile_c(sources, destination, flags)``."""
     if installation.include is None:
         raise PackingError(f"the Python {installation.version[0]}.{installation.version[1]} headers (Python.h) are "
@@ -318,7 +318,7 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
     (linux64, x86_64-linux ...); returns the lines it adds to resources/python-runtime.txt.
 
     ``imported`` and ``carried`` are as ``select`` takes them; ``starter_library`` is the compiled
-    native/packed_python.c; ``initialized`` says whether the probe ran the FMU's steps."""
+    native/runtime/packed_python.c; ``initialized`` says whether the probe ran the FMU's steps."""
     selection = select(installation, imported, carried)
     binaries = f"binaries/{platform}"
     runtime = f"{binaries}/{installation.runtime}"

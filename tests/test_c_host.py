@@ -1,6 +1,6 @@
 """Our FMUs in a host that is not Python: a small C importer (tests/c_importer/host.c: dlopen,
 fmi2Instantiate ... fmi2DoStep) with no Python in its process and nothing preloaded. The FMU's
-binary brings up a Python itself (fmu_framework/native/python_runtime.c); the loop equals the
+binary brings up a Python itself (fmu_framework/native/runtime/python_runtime.c); the loop equals the
 master's, from any thread, across unloads of the FMU libraries, and with a standard library
 that has no site-packages at all."""
 import glob

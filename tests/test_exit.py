@@ -2,7 +2,7 @@
 FMUs with fmpy and exits, and the C importer through its exit, make no invalid read, write or free
 in our libraries or in pythonfmu's (pythonfmu3's) export library.
 
-Before the exit guard (fmu_framework/native/exit_guard.c), every such exit read freed memory in
+Before the exit guard (fmu_framework/native/runtime/exit_guard.c), every such exit read freed memory in
 pythonfmu's finalizePythonInterpreter (the block freed by the library's own static destructor,
 allocated in pythonfmu::createInstance): the cause of the rare "corrupted double-linked list"
 abort of `fmpy simulate`. PYTHONMALLOC=malloc makes CPython use malloc, so that valgrind sees its

@@ -23,8 +23,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "exit_guard.h"
-#include "python_runtime.h"
+#include "../runtime/exit_guard.h"
+#include "../runtime/python_runtime.h"
 
 #ifdef _WIN32
 #include <windows.h>
