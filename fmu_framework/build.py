@@ -42,7 +42,6 @@ import re
 import shutil
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -52,7 +51,7 @@ import fmpy
 import pythonfmu
 import pythonfmu3
 
-from . import model_description, model_description3, packing
+from . import model_description, model_description3, packing, runtime_record
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
@@ -105,7 +104,8 @@ class Version:
     def native_sources(self):
         """The status layer's sources, compiled into one library per platform."""
         return (self.layer, LAYERS / "layer_common.c", LAYERS / "layer_common.h", RUNTIME / "python_runtime.c",
-                RUNTIME / "python_runtime.h", RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h")
+                RUNTIME / "python_runtime.h", RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h",
+                RUNTIME / "process.c", RUNTIME / "process.h")
 
     def export_library(self, platform):
         """The runtime's export library for a platform, from its wheel."""
@@ -126,10 +126,6 @@ VERSIONS = {
                  {"x86_64-linux": (*_LINUX, "libpythonfmu-export.so", "x86_64-linux"),
                   "x86_64-windows": (*_WINDOWS, "pythonfmu-export.dll", "x86_64-windows")}),
 }
-#: the Python versions the packed runtime runs on, which the binary looks for in a host without
-#: Python: from the project's lowest (requires-python) to the newest tried here with pythonfmu
-#: 0.7's export library. A newer one named by GANTRY_CRANE_FMUS_PYTHON is taken too.
-RUNTIME_PYTHONS = ("3.11", "3.12", "3.13")
 INNER_LIBRARY = "pythonfmu-export"
 
 
@@ -235,22 +231,6 @@ def entry_module3(unique, model_module, class_name):
             f"    __doc__ = _packed.{class_name}.__doc__\n")
 
 
-def python_record():
-    """The text of resources/python-runtime.txt: the Python this build runs in (its shared
-    library and home, for the FMU's binary in a host that has no Python) and the versions the
-    packed runtime runs on."""
-    platform = {"linux": "linux64", "win32": "win64"}.get(sys.platform, sys.platform)
-    lines = ["# The Python the FMU was built with, for a host that has none (see native/runtime/python_runtime.c)",
-             f"platform {platform}", f"version {sys.version_info.major}.{sys.version_info.minor}",
-             f"home {sys.base_prefix}"]
-    if platform == "linux64" and sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        library = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-        if library.is_file():
-            lines.append(f"library {library}")
-    lines.append(f"runs-on {' '.join(RUNTIME_PYTHONS)}")
-    return "\n".join(lines) + "\n"
-
-
 def compile_library(target, sources, destination, flags=()):
     """Compile C ``sources`` into a shared library at ``destination`` for a Zig ``target``, with
     the FMI headers and warnings as errors."""
@@ -295,15 +275,33 @@ def build_platform(version):
 def packed_starter(installation, platform, cache, version):
     """native/runtime/packed_python.c compiled against ``installation``'s headers, once per Python into
     ``cache``."""
-    source = RUNTIME / "packed_python.c"
     target, suffix, flags, *_ = version.platforms[platform]
-    digest = hashlib.sha256(source.read_bytes() + str(installation.include).encode()
-                            + platform.encode()).hexdigest()[:16]
-    path = cache / f"packed_python-{installation.runtime}-{platform}-{digest}{suffix}"
+    path = cache / f"packed_python-{installation.runtime}-{platform}-{runtime_record.starter_digest(installation.include, platform)}{suffix}"
     if not path.exists():
         packing.starter(installation, path, lambda sources, out, extra: compile_library(
             target, sources, out, [*extra, *(flag for flag in flags if flag.startswith("-f"))]))
     return path
+
+
+def installed_starters(platform, cache, version):
+    """{"3.X": compiled starter} for an installed Python of each version whose headers this
+    machine has (runtime_record.starter_headers), for a Linux ``platform``; {} for Windows, whose
+    CPython headers no build here has (docs/importing.md)."""
+    target, suffix, flags, *_ = version.platforms[platform]
+    if suffix != ".so":
+        return {}
+    try:
+        headers = runtime_record.starter_headers()
+    except runtime_record.RecordError as error:
+        raise BuildError(str(error)) from None
+    starters = {}
+    for python, include in headers.items():
+        path = cache / f"python_start-{python}-{platform}-{runtime_record.starter_digest(include, platform)}{suffix}"
+        if not path.exists():
+            compile_library(target, [runtime_record.STARTER_SOURCE], path,
+                            [f"-I{include}", *(flag for flag in flags if flag.startswith("-f"))])
+        starters[python] = path
+    return starters
 
 
 def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contained=False):
@@ -357,10 +355,20 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
         entry = entry_module3(unique, model_module, class_name)
 
     contents = {"modelDescription.xml": xml}  # path in the FMU -> bytes, or the file to copy
+    starters, guard = [], None
     for platform, (_, suffix, *_) in version.platforms.items():
         log(f"  {class_name}: status layer for {platform}")
         contents[f"binaries/{platform}/{class_name}{suffix}"] = status_layer(platform, out_dir / ".native", version)
         contents[f"binaries/{platform}/{INNER_LIBRARY}{suffix}"] = version.export_library(platform)
+        for python, starter in installed_starters(platform, out_dir / ".native", version).items():
+            contents[f"binaries/{platform}/python-start/{python}{suffix}"] = starter
+            starters.append(python)
+        if suffix == ".so":
+            try:
+                guard = runtime_record.exit_guard_line(version.export_library(platform), fmi)
+            except runtime_record.RecordError as error:
+                raise BuildError(f"{class_name}: {error}") from None
+    runtime_record.remember_build_python()
     contents["resources/slavemodule.txt"] = f"{unique}_entry".encode()
     contents[f"resources/{unique}_entry.py"] = entry.encode()
     for path in sorted(sources):
@@ -373,27 +381,28 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
     partial = fmu_path.with_suffix(".fmu.part")
     with tempfile.TemporaryDirectory(prefix="probe_") as scratch, \
             zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
-        record = python_record()
+        record = runtime_record.python_record(sorted(set(starters), key=lambda v: int(v.split(".")[1])), guard)
         for name, content in contents.items():
             fmu.write(content, name) if isinstance(content, Path) else fmu.writestr(name, content)
         if installation is not None:
-            record += _pack_runtime(fmu, contents, class_name, fmi, out_dir, installation, Path(scratch), log)
+            record += _pack_runtime(fmu, contents, record, class_name, fmi, out_dir, installation, Path(scratch), log)
         fmu.writestr("resources/python-runtime.txt", record)
     partial.replace(fmu_path)  # never leave a half-written FMU under the final name
     log(f"  {class_name}: {fmu_path}")
     return fmu_path
 
 
-def _pack_runtime(fmu, contents, class_name, fmi, out_dir, installation, scratch, log):
+def _pack_runtime(fmu, contents, record, class_name, fmi, out_dir, installation, scratch, log):
     """Pack the runtime of ``installation`` into ``fmu``, the modules found by running the FMU's
-    ``contents`` extracted into ``scratch``; returns the lines for python-runtime.txt."""
+    ``contents`` (its python-runtime.txt so far: ``record``) extracted into ``scratch``; returns
+    the lines to add to python-runtime.txt."""
     version = VERSIONS[fmi]
     platform = build_platform(version)
     for name, content in contents.items():
         target = scratch / name
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(content, target) if isinstance(content, Path) else target.write_bytes(content)
-    (scratch / "resources" / "python-runtime.txt").write_text(python_record())
+    (scratch / "resources" / "python-runtime.txt").write_text(record)
     root = ElementTree.fromstring(contents["modelDescription.xml"])
     token = root.get("guid") or root.get("instantiationToken")
     log(f"  {class_name}: running it to find the modules it imports")

@@ -310,7 +310,7 @@ def starter(installation, destination, compile_c):
         raise PackingError(f"the Python {installation.version[0]}.{installation.version[1]} headers (Python.h) are "
                            "not installed, and the starter of the packed interpreter is built against them (Debian: "
                            f"apt-get install python{installation.version[0]}.{installation.version[1]}-dev)")
-    compile_c([Path(__file__).with_name("native") / "packed_python.c"], destination, [f"-I{installation.include}"])
+    compile_c([Path(__file__).with_name("native") / "runtime" / "packed_python.c"], destination, [f"-I{installation.include}"])
 
 
 def pack(fmu, platform, installation, imported, carried, starter_library, initialized):

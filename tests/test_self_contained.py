@@ -199,7 +199,7 @@ def test_without_python_the_plain_fmus_fail_with_every_place_tried(fmus, c_host,
     assert done.returncode == 2, done.stderr[-3000:]  # the host's "instantiation failed", not a signal
     message = done.stderr[done.stderr.index("no Python could be loaded"):]
     assert "tried, in this order:" in message
-    assert "1. the Python this FMU was built with" in message
+    assert "1. the Python of this user's FMU builds" in message
     assert "on the loader's search path" in message
     assert "GANTRY_CRANE_FMUS_PYTHON" in message
 

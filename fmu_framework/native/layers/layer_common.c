@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "../runtime/exit_guard.h"
+#include "../runtime/process.h"
 #include "../runtime/python_runtime.h"
 
 #ifdef _WIN32
@@ -31,41 +32,37 @@
 #define INNER_NAME L"pythonfmu-export.dll"
 #define DESCRIPTION L"..\\..\\modelDescription.xml" /* longer than INNER_NAME: room for one is room for both */
 typedef HMODULE LibHandle;
-static SRWLOCK loading = SRWLOCK_INIT;
 #else
 #include <dlfcn.h>
 #include <pthread.h>
 #define INNER_NAME "pythonfmu-export.so"
 #define DESCRIPTION "../../modelDescription.xml" /* longer than INNER_NAME: room for one is room for both */
 typedef void *LibHandle;
-static pthread_mutex_t loading = PTHREAD_MUTEX_INITIALIZER;
 #endif
 
 #define MAX_DESCRIPTION (64 << 20) /* bytes of modelDescription.xml read at most */
 
 char modelIdentifier[256] = "FMU";
 char python[MAX_PATH_BYTES + 256] = "";
+char exitGuardProblem[1024] = "";
 static LibHandle innerLib = NULL;
+static IsInitializedFn *alive = NULL; /* the Python's Py_IsInitialized, once it is up */
+static volatile int unloading = 0;    /* this library's destructor has run */
 static char folder[MAX_PATH_BYTES] = "";     /* this library's folder, ending in a separator (UTF-8) */
 #ifdef _WIN32
 static wchar_t folderW[MAX_PATH] = L"";
 #endif
 
-void lockLoading(void) {
-#ifdef _WIN32
-    AcquireSRWLockExclusive(&loading);
-#else
-    pthread_mutex_lock(&loading);
-#endif
-}
+void lockLoading(void) { processLock(); }
 
-void unlockLoading(void) {
-#ifdef _WIN32
-    ReleaseSRWLockExclusive(&loading);
-#else
-    pthread_mutex_unlock(&loading);
+void unlockLoading(void) { processUnlock(); }
+
+/* At unload or exit: no later call may reach Python through this copy. */
+#ifndef _WIN32
+__attribute__((destructor)) static void markUnloading(void) { unloading = 1; }
 #endif
-}
+
+int pythonGone(void) { return unloading || (alive && !alive()); }
 
 void *lookup(const char *name) {
 #ifdef _WIN32
@@ -143,10 +140,10 @@ const char *identify(char **description) {
 /* One copy of pythonfmu's (pythonfmu3's) library per process. An importer that extracts the FMU
    afresh for every run (fmpy's simulate_fmu does) loads a new copy of it each time from another
    folder; hundreds of copies in one process ended, now and then, in a heap corruption at exit.
-   The first copy's path is kept in an environment variable named by a hash of the library's
-   bytes (so only an identical library is shared), and later loads take that copy if this
-   process has it loaded (RTLD_NOLOAD: the file itself may be gone). A copy loaded afresh gets
-   its exit guard (exit_guard.c); where it cannot have one, ``python`` says why. */
+   The first copy loaded is kept in the process-wide table (process.c) under a hash of the
+   library's bytes (so only an identical library is shared), and later loads take it. A copy
+   loaded afresh gets its exit guard (exit_guard.c); where it cannot have one,
+   ``exitGuardProblem`` says why. */
 static void *loadShared(const char *path) {
     FILE *file = fopen(path, "rb");
     if (!file) return dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);  /* dlerror() then says why */
@@ -156,28 +153,25 @@ static void *loadShared(const char *path) {
     while ((n = fread(block, 1, sizeof(block), file)) > 0)
         for (size_t i = 0; i < n; i++) hash = (hash ^ block[i]) * 1099511628211ULL;
     fclose(file);
-    char name[64];
-    snprintf(name, sizeof(name), "GANTRY_CRANE_FMUS_PYTHONFMU_%016llx", hash);
-    const char *first = getenv(name);
-    void *library = first ? dlopen(first, RTLD_NOW | RTLD_LOCAL | RTLD_NOLOAD) : NULL;
+    void *library = processLibrary(hash);
     if (library) return library;
     /* never unloaded: its interpreter state outlives this layer, which a host may unload */
     library = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
     if (!library) return NULL;
-    setenv(name, path, 1);
-    const char *unguarded = installExitGuard(library, path);
-    if (unguarded) {
-        size_t used = strlen(python);
-        snprintf(python + used, sizeof(python) - used, " (no exit guard for pythonfmu's library: %s; the process "
-                 "may abort at exit)", unguarded);
-    }
+    processAddLibrary(hash, library);
+    char record[MAX_PATH_BYTES];
+    snprintf(record, sizeof(record), "%s../../resources/python-runtime.txt", folder);
+    const char *unguarded = installExitGuard(library, path, record);
+    if (unguarded)
+        snprintf(exitGuardProblem, sizeof(exitGuardProblem), "no exit guard for pythonfmu's library: %s; the "
+                 "process may abort at its exit", unguarded);
     return library;
 }
 #endif
 
 const char *loadInnerLibrary(const char *windowsFailure) {
     if (innerLib) return NULL;
-    const char *problem = pythonEnsure(folder, python, sizeof(python));
+    const char *problem = pythonEnsure(folder, python, sizeof(python), &alive);
     if (problem) return problem;
 #ifdef _WIN32
     wchar_t path[MAX_PATH];

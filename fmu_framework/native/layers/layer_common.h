@@ -26,10 +26,19 @@ extern char modelIdentifier[256];
 /* Which Python the FMU runs in, and how it was found; "" until loadInnerLibrary() has loaded it. */
 extern char python[MAX_PATH_BYTES + 256];
 
-/* Hosts may instantiate from several threads at once: identify() and loadInnerLibrary() are
-   called between these two. */
+/* Why pythonfmu's library has no exit guard (exit_guard.c), "" if it has one: a warning to give. */
+extern char exitGuardProblem[1024];
+
+/* The process-wide lock (runtime/process.c) that every FMU of this project shares: hosts may
+   instantiate from several threads at once, and several FMUs at once. identify(),
+   loadInnerLibrary() and the inner library's instantiation and freeing are called between
+   these two. */
 void lockLoading(void);
 void unlockLoading(void);
+
+/* 1 once no call may reach Python: the interpreter was finalized (by a Python host, before its
+   exit handlers free what is left) or this library is being unloaded. */
+int pythonGone(void);
 
 /* Finds the folder and the name of this library, once; returns an error text (static) or NULL,
    the same on every call. The first call also reads the modelDescription.xml of the extracted FMU

@@ -125,14 +125,17 @@ static int categoryEnabled(const Layer *l, fmi2String category) {
     return 0;
 }
 
-/* Hands a finished text to an importer's logger, which takes a printf format: '%' is doubled. */
+/* Hands a finished text to an importer's logger, which FMI 2.0 lets treat the message as a
+   printf format with its own "#<type><value reference>#" references: '%' and '#' are doubled,
+   so that such a logger prints the text as it is, whatever it holds (an instance name, a model's
+   message). */
 static void emit(const fmi2CallbackFunctions *functions, fmi2String instanceName, fmi2Status status,
                  fmi2String category, const char *text) {
     if (!functions->logger) return;
-    char escaped[4 * MAX_MESSAGE];
+    char escaped[2 * MAX_MESSAGE];
     size_t j = 0;
     for (size_t i = 0; text[i] && j + 2 < sizeof(escaped); i++) {
-        if (text[i] == '%') escaped[j++] = '%';
+        if (text[i] == '%' || text[i] == '#') escaped[j++] = text[i];
         escaped[j++] = text[i];
     }
     escaped[j] = '\0';
@@ -154,22 +157,22 @@ static fmi2Status refuse(const Layer *l, const char *function, const char *forma
     return fmi2Error;
 }
 
+/* pythonfmu passes each message whole, with no arguments: it is text, never a format (a model's
+   message may hold any '%' of an instance name or a value). */
 static void innerLogger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
                         fmi2String category, fmi2String message, ...) {
     Layer *l = (Layer *)env;
     (void)instanceName;
-    char text[MAX_MESSAGE];
-    va_list args;
-    va_start(args, message);
-    vsnprintf(text, sizeof(text), message ? message : "", args);
-    va_end(args);
     if (status == fmi2Error) l->errorLogged = 1;
-    if (status >= fmi2Warning || categoryEnabled(l, category)) forward(l, status, category, text);
+    if (status >= fmi2Warning || categoryEnabled(l, category)) forward(l, status, category, message ? message : "");
 }
 
 /* fmi2OK if the instance may take ``function`` in its state, else the refusal (fmi2Error). */
 static fmi2Status allowed(Layer *l, const char *function, int mask) {
     l->errorLogged = 0;
+    if (pythonGone())
+        return refuse(l, function, "refused: the Python this FMU runs in has been finalized (by the host) or the FMU's "
+                      "library is being unloaded; no call can reach the model now, only fmi2FreeInstance");
     if (l->state & mask) return fmi2OK;
     if (l->state == FATAL)
         return refuse(l, function, "refused: an earlier call ended with fmi2Fatal (see the log); only "
@@ -210,41 +213,51 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     if (!functions) return NULL;
     const char *name = instanceName ? instanceName : "";
+    /* one lock for every FMU of the process, held through pythonfmu's instantiation: its library
+       creates its Python state on the first one, unguarded */
     lockLoading();
     const char *problem = loadInner();
-    unlockLoading();
     char failure[2 * MAX_MESSAGE];
     if (problem) {
         snprintf(failure, sizeof(failure), "cannot load the Python FMU library: %s", problem);
         problem = failure;
     }
+    if (!problem && pythonGone())
+        problem = "the Python this FMU runs in has been finalized (by the host); it cannot be instantiated again "
+                  "in this process";
     if (!problem && !instanceName) problem = "instanceName is NULL; it must be a string";
     if (!problem && fmuType != fmi2CoSimulation)
         problem = "this FMU supports co-simulation only; fmuType must be fmi2CoSimulation (1)";
     if (!problem && guid[0] && (!fmuGUID || strcmp(fmuGUID, guid) != 0))
         problem = "the GUID is not this FMU's: the importer read the modelDescription.xml of another build "
                   "of the FMU; import the FMU again";
+    Layer *l = problem ? NULL : (Layer *)calloc(1, sizeof(Layer));
+    if (!problem && (!l || !(l->instanceName = copyString(instanceName)))) problem = "no memory for the instance";
     if (problem) {
+        unlockLoading();
         char text[2 * MAX_MESSAGE + 512];
         snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: %s (GUID given: %s, this FMU's: %s)", modelIdentifier,
                  name, problem, fmuGUID ? fmuGUID : "NULL", guid[0] ? guid : "unknown");
         emit(functions, name, fmi2Error, "logStatusError", text);
+        free(l);
         return NULL;
     }
+    char text[2 * MAX_MESSAGE];
     if (loggingOn) {
-        char text[MAX_MESSAGE];
         snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: runs in %s", modelIdentifier, name, python);
         emit(functions, name, fmi2OK, "logAll", text);
     }
-    Layer *l = (Layer *)calloc(1, sizeof(Layer));
-    if (!l) return NULL;
+    if (exitGuardProblem[0]) {
+        snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: %s", modelIdentifier, name, exitGuardProblem);
+        emit(functions, name, fmi2Warning, "logStatusWarning", text);
+    }
     l->importer = *functions;
     l->own = *functions;
     l->own.logger = innerLogger;
     l->own.componentEnvironment = l;
-    if (!(l->instanceName = copyString(instanceName))) { free(l); return NULL; }
     l->loggingOn = loggingOn ? 1 : 0;
     l->inner = api.Instantiate(instanceName, fmuType, fmuGUID, resourceLocation, &l->own, visible, fmi2True);
+    unlockLoading();
     if (!l->inner) {
         free(l->instanceName);
         free(l);
@@ -271,9 +284,14 @@ void fmi2FreeInstance(fmi2Component c) {
     if (!l) return;
     /* After an exception pythonfmu 0.7 has released its Python objects without forgetting them,
        and its fmi2FreeInstance would release them again (the heap is corrupted, the host crashes
-       later). Its small C++ instance is left allocated instead. */
-    endRun(l);
-    if (l->state != FATAL) api.FreeInstance(l->inner);
+       later). Its small C++ instance is left allocated instead, as it is when the interpreter
+       is gone (its objects went with it). */
+    if (!pythonGone()) {
+        endRun(l);
+        lockLoading();
+        if (l->state != FATAL) api.FreeInstance(l->inner);
+        unlockLoading();
+    }
     freeCategories(l);
     free(l->instanceName);
     free(l);

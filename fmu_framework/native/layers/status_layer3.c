@@ -314,6 +314,9 @@ static void innerLogger(fmi3InstanceEnvironment environment, fmi3Status status, 
 /* fmi3OK if the instance may take ``function`` in its state and interface, else the refusal. */
 static fmi3Status allowed(Layer *l, const char *function, int mask, int kinds) {
     l->errorLogged = 0;
+    if (pythonGone())
+        return refuse(l, function, "refused: the Python this FMU runs in has been finalized (by the host) or the FMU's "
+                      "library is being unloaded; no call can reach the model now, only fmi3FreeInstance");
     if (l->state == FATAL)
         return refuse(l, function, "refused: an earlier call ended with fmi3Fatal (see the log); only "
                       "fmi3FreeInstance can be called now, then instantiate the FMU anew");
@@ -365,14 +368,18 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
                           fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                           fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage, const char *problem) {
     const char *name = instanceName ? instanceName : "";
+    /* one lock for every FMU of the process, held through pythonfmu3's instantiation: its library
+       creates its Python state on the first one, unguarded */
     lockLoading();
     const char *failure = loadInner();
-    unlockLoading();
     char reason[2 * MAX_MESSAGE];
     int tokenProblem = 0;
     if (failure) {
         snprintf(reason, sizeof(reason), "cannot load the Python FMU library: %s", failure);
         problem = reason;
+    } else if (pythonGone()) {
+        failure = problem = "the Python this FMU runs in has been finalized (by the host); it cannot be instantiated "
+                            "again in this process";
     }
     if (!failure && (!instanceName || !instanceName[0]))
         problem = "instanceName is NULL or empty; it must be a non-empty string";
@@ -385,7 +392,11 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
         tokenProblem = 1;
     } else if (!failure && !problem && !resourcePath)
         problem = "resourcePath is NULL; this FMU runs its Python model from its resources folder";
+    Layer *l = problem ? NULL : (Layer *)calloc(1, sizeof(Layer));
+    if (!problem && (!l || !(l->instanceName = copyString(instanceName)))) problem = "no memory for the instance";
     if (problem) {
+        unlockLoading();
+        free(l);
         char text[3 * MAX_MESSAGE];
         if (tokenProblem)
             snprintf(text, sizeof(text), "%s '%s': %s: %s (token given: %s, this FMU's: %s)", modelIdentifier, name,
@@ -395,16 +406,17 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
         emit(logMessage, environment, fmi3Error, "logStatusError", text);
         return NULL;
     }
+    char text[2 * MAX_MESSAGE];
     if (loggingOn) {
-        char text[2 * MAX_MESSAGE];
         snprintf(text, sizeof(text), "%s '%s': %s: runs in %s", modelIdentifier, name, function, python);
         emit(logMessage, environment, fmi3OK, "logAll", text);
     }
-    Layer *l = (Layer *)calloc(1, sizeof(Layer));
-    if (!l) return NULL;
+    if (exitGuardProblem[0]) {
+        snprintf(text, sizeof(text), "%s '%s': %s: %s", modelIdentifier, name, function, exitGuardProblem);
+        emit(logMessage, environment, fmi3Warning, "logStatusWarning", text);
+    }
     l->environment = environment;
     l->logMessage = logMessage;
-    if (!(l->instanceName = copyString(instanceName))) { free(l); return NULL; }
     l->kind = kind;
     l->loggingOn = loggingOn ? 1 : 0;
     l->state = INSTANTIATED;
@@ -425,6 +437,7 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
             l->inner = NULL;
         }
     }
+    unlockLoading();
     if (!l->inner) {
         free(l->instanceName);
         free(l);
@@ -501,10 +514,14 @@ void fmi3FreeInstance(fmi3Instance instance) {
     /* After a Python exception pythonfmu3 has released its Python objects (cleanPyObject) without
        forgetting them, and its fmi3FreeInstance would release them again and read the freed log
        queue (the heap is corrupted, the host crashes later). Its small C++ instance is left
-       allocated instead. */
+       allocated instead, as it is when the interpreter is gone (its objects went with it). */
     l->errorLogged = 0;
-    endRun(l);
-    if (l->state != FATAL) api.FreeInstance(l->inner); /* flushes the model's last messages to this layer */
+    if (!pythonGone()) {
+        endRun(l);
+        lockLoading();
+        if (l->state != FATAL) api.FreeInstance(l->inner); /* flushes the model's last messages to this layer */
+        unlockLoading();
+    }
     freeCategories(l);
     free(l->instanceName);
     free(l);

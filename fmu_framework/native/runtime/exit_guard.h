@@ -9,10 +9,11 @@
 #pragma GCC visibility push(hidden)
 
 /* Registers the inner ``library`` (loaded from ``path``, never to be unloaded)'s own
-   finalizePythonInterpreter as an exit handler that runs before the library's static destructors.
-   Call it once per loaded copy of the library, right after it is loaded. Returns NULL, or why
-   the guard could not be installed (static text). */
-const char *installExitGuard(void *library, const char *path);
+   finalizePythonInterpreter, found where the build's ``record`` (resources/python-runtime.txt)
+   says, as an exit handler that runs before the library's static destructors. Call it once per
+   loaded copy of the library, right after it is loaded. Returns NULL, or why the guard could not
+   be installed (static text). */
+const char *installExitGuard(void *library, const char *path, const char *record);
 
 #pragma GCC visibility pop
 #endif

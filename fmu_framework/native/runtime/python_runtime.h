@@ -1,22 +1,34 @@
 /*
- * Bringing up the CPython that pythonfmu's export library runs in (python_runtime.c).
+ * Bringing up, or joining, the CPython that pythonfmu's export library runs in (python_runtime.c).
  */
 #ifndef PYTHON_RUNTIME_H
 #define PYTHON_RUNTIME_H
 
 #include <stddef.h>
 
+#ifndef _WIN32
+#pragma GCC visibility push(hidden)
+#endif
+
 /* The environment variable that names a Python for every FMU of the project. */
 #define PYTHON_VARIABLE "GANTRY_CRANE_FMUS_PYTHON"
+
+/* Py_IsInitialized: whether the interpreter is still up (a host may finalize its own). */
+typedef int IsInitializedFn(void);
 
 /* Makes sure that a CPython this FMU runs on is in the process, initialized, with its symbols
    visible to libraries loaded later and with the GIL released. ``binaryFolder`` is the folder of
    this FMU's binary, ending in a separator; the build's record is read from
    ``<binaryFolder>../../resources/python-runtime.txt``.
 
-   Returns NULL when a Python is ready and writes into ``chosen`` which one it is and how it was
-   found; otherwise returns a message (in static storage) that lists every place tried and how
-   to name a Python. Not thread-safe: the caller serializes. */
-const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size);
+   Returns NULL when a Python is ready, writes into ``chosen`` which one it is and how it was
+   found, and into ``*alive`` its Py_IsInitialized; otherwise returns a message (in static
+   storage) that says what failed, every place tried and how to name a Python. The caller holds
+   the process-wide lock (process.h). */
+const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size, IsInitializedFn **alive);
+
+#ifndef _WIN32
+#pragma GCC visibility pop
+#endif
 
 #endif
