@@ -46,7 +46,7 @@ char modelIdentifier[256] = "FMU";
 char python[MAX_PATH_BYTES + 256] = "";
 char exitGuardProblem[1024] = "";
 static LibHandle innerLib = NULL;
-static IsInitializedFn *alive = NULL; /* the Python's Py_IsInitialized, once it is up */
+static PythonLiveness alive;         /* whether the Python is still up, once it is */
 static volatile int unloading = 0;    /* this library's destructor has run */
 static char folder[MAX_PATH_BYTES] = "";     /* this library's folder, ending in a separator (UTF-8) */
 #ifdef _WIN32
@@ -62,7 +62,14 @@ void unlockLoading(void) { processUnlock(); }
 __attribute__((destructor)) static void markUnloading(void) { unloading = 1; }
 #endif
 
-int pythonGone(void) { return unloading || (alive && !alive()); }
+/* A host that finalizes its Python destroys what holds our instances during Py_FinalizeEx, on
+   the finalizing thread, which still has its thread state (Py_IsInitialized is already 0): those
+   calls are served. After Py_FinalizeEx no thread has one, and nothing may touch Python. */
+int pythonGone(void) {
+    if (unloading) return 1;
+    if (!alive.initialized || alive.initialized()) return 0;
+    return !(alive.thisThread && alive.thisThread());
+}
 
 void *lookup(const char *name) {
 #ifdef _WIN32

@@ -848,12 +848,31 @@ static const char *ensure(const char *binaryFolder, char *chosen, size_t size) {
 }
 #endif
 
-const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size, IsInitializedFn **alive) {
+/* The function ``name`` of the library that holds ``function``. */
+static void *symbolBeside(void *function, const char *name) {
+#ifdef _WIN32
+    HMODULE module = NULL;
+    if (!GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                            (LPCWSTR)function, &module))
+        return NULL;
+    return (void *)GetProcAddress(module, name);
+#else
+    Dl_info info;
+    void *library = dladdr(function, &info) && info.dli_fname ? dlopen(info.dli_fname, RTLD_LAZY | RTLD_NOLOAD) : NULL;
+    void *found = library ? dlsym(library, name) : NULL;
+    if (library) dlclose(library); /* NOLOAD: only the reference is dropped */
+    return found ? found : dlsym(RTLD_DEFAULT, name); /* a Python linked into the host's program */
+#endif
+}
+
+const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size, PythonLiveness *alive) {
     triedUsed = 0;
     triedCount = 0;
     tried[0] = '\0';
     chosenAlive = NULL;
     const char *problem = ensure(binaryFolder, chosen, size);
-    *alive = problem ? NULL : chosenAlive;
+    alive->initialized = problem ? NULL : chosenAlive;
+    alive->thisThread = problem ? NULL : (ThisThreadStateFn *)symbolBeside((void *)chosenAlive,
+                                                                           "PyGILState_GetThisThreadState");
     return problem;
 }

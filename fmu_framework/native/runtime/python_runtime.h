@@ -15,6 +15,14 @@
 
 /* Py_IsInitialized: whether the interpreter is still up (a host may finalize its own). */
 typedef int IsInitializedFn(void);
+/* PyGILState_GetThisThreadState: the calling thread's Python thread state, NULL if none. */
+typedef void *ThisThreadStateFn(void);
+
+/* What tells whether a call may still reach the Python found: */
+typedef struct {
+    IsInitializedFn *initialized;
+    ThisThreadStateFn *thisThread;
+} PythonLiveness;
 
 /* Makes sure that a CPython this FMU runs on is in the process, initialized, with its symbols
    visible to libraries loaded later and with the GIL released. ``binaryFolder`` is the folder of
@@ -22,10 +30,10 @@ typedef int IsInitializedFn(void);
    ``<binaryFolder>../../resources/python-runtime.txt``.
 
    Returns NULL when a Python is ready, writes into ``chosen`` which one it is and how it was
-   found, and into ``*alive`` its Py_IsInitialized; otherwise returns a message (in static
+   found, and into ``*alive`` the functions that tell whether it is still up; otherwise returns a message (in static
    storage) that says what failed, every place tried and how to name a Python. The caller holds
    the process-wide lock (process.h). */
-const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size, IsInitializedFn **alive);
+const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size, PythonLiveness *alive);
 
 #ifndef _WIN32
 #pragma GCC visibility pop
