@@ -12,7 +12,8 @@
  *       all instances alive) initializes the instances I, J ... and steps each K steps of 5 ms
  *       ("stepped INDEX ROUND STEPS STATUS").
  *       Prints "fmu INDEX ROUND ok|refused ERRORS" (ERRORS: the messages at fmi2Error or worse
- *       it logged); --rounds R repeats the whole round R times in the process.
+ *       it logged), and for a refusal "fmu INDEX ROUND refused: MESSAGE" (the last of them) on
+ *       stderr; --rounds R repeats the whole round R times in the process.
  *   torture step [options] --in VR --out VR,VR,... FMU...
  *       one thread per FMU: instantiate, initialize, then --steps K steps of 5 ms with the input
  *       VR held at --force F times (1 + INDEX), all stepping at once; prints "final INDEX v..."
@@ -118,6 +119,7 @@ typedef struct {
     void *c;
     char *name;           /* NUL-terminated */
     int errors;           /* messages logged at fmi2Error / fmi3Error or worse */
+    char *lastError;      /* the last of them (malloc'd), for the outcome line */
     double final[MAX_OUT];
     unsigned long long trace;
     int stepsDone, failed, met;  /* met: it has passed the barrier before the steps */
@@ -162,7 +164,11 @@ static void printHex(FILE *out, const char *text) {
 /* Prints a message of instance ``slot`` (both forms) and counts its errors. */
 static void printLog(Slot *slot, int status, const char *category, const char *name, const char *text) {
     pthread_mutex_lock(&printing);
-    if (status >= 3 && slot) slot->errors++;
+    if (status >= 3 && slot) {
+        slot->errors++;
+        free(slot->lastError);
+        slot->lastError = text ? strdup(text) : NULL;
+    }
     fprintf(stderr, "log %d %s %s\n", status, name ? name : "(null)", text ? text : "(null)");
     printf("logx %d %d ", slot ? slot->index : -1, status);
     printHex(stdout, category);
@@ -354,6 +360,7 @@ static void *instantiateThread(void *argument) {
 
 static void outcome(Slot *s) {
     say("fmu %d %d %s %d\n", s->index, s->round, s->c ? "ok" : "refused", s->errors);
+    if (!s->c) fprintf(stderr, "fmu %d %d refused: %s\n", s->index, s->round, s->lastError ? s->lastError : "(no message)");
 }
 
 static int commandInstantiate(void) {
