@@ -102,10 +102,15 @@ class Workshop:
         self.public = None  # a folder the unprivileged user can reach
 
     def close(self):
+        """Removes the folder made for the unprivileged user (its unreadable files made readable
+        first, top down, so that a user who is not root can remove it too)."""
         if self.public and self.public.exists():
-            for path in [self.public, *self.public.rglob("*")]:
-                if not path.is_symlink():
-                    path.chmod(0o755)
+            self.public.chmod(0o755)
+            for top, folders, files in os.walk(self.public):
+                for name in folders + files:
+                    path = Path(top, name)
+                    if not path.is_symlink():
+                        path.chmod(0o755)
             shutil.rmtree(self.public, ignore_errors=True)
 
     def _once(self, name, make):
@@ -930,6 +935,7 @@ def table(tallies):
 
 
 def main(argv=None):
+    global DEADLINE, TIMEOUT
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=None,
                         help=f"fresh processes per case (default: each case's, {RUNS})")
@@ -942,7 +948,6 @@ def main(argv=None):
     parser.add_argument("--deadline", type=int, default=DEADLINE,
                         help=f"[s] the host's own deadline (default {DEADLINE}; a run is killed 20 s later)")
     arguments = parser.parse_args(argv)
-    global DEADLINE, TIMEOUT
     DEADLINE, TIMEOUT = arguments.deadline, arguments.deadline + 20
     cases = [c for c in CASES if not arguments.only or any(word in c.name for word in arguments.only)]
     scratch = Path(tempfile.mkdtemp(prefix="host-torture-matrix-"))
