@@ -1,6 +1,7 @@
 """Fixtures shared by the tests: the FMUs, built once per test session."""
 import os
 import sys
+import tempfile
 import threading
 from pathlib import Path
 
@@ -14,6 +15,11 @@ from hypothesis import HealthCheck, settings  # noqa: E402
 # long (its default deadline is 200 ms) nor a strategy that draws slowly, on a loaded machine
 settings.register_profile("any-machine", deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("any-machine")
+
+# Each build lists the Python it runs in in the user's gantry-crane-fmus/pythons.txt
+# (fmu_framework/runtime_record.py): the suite's builds write a configuration folder of their own,
+# never the user's, and the C hosts it starts read that one
+os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="gantry-crane-config-")
 
 import build_fmus  # noqa: E402
 

@@ -18,6 +18,8 @@
 #endif
 #include "layer_common.h"
 
+#include <ctype.h>
+#include <errno.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -318,6 +320,93 @@ void refusalText(char *text, size_t size, const char *instance, const char *func
     char reason[MAX_MESSAGE];
     vsnprintf(reason, sizeof(reason), format, args);
     snprintf(text, size, "%s '%s': %s: %s", modelIdentifier, instance, function, reason);
+}
+
+/* Whether ``text`` is well-formed UTF-8 (RFC 3629: no overlong forms, surrogates or values
+   beyond U+10FFFF). */
+static int validUtf8(const unsigned char *text) {
+    while (*text) {
+        unsigned char c = *text;
+        int length = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
+        if (!length || (length == 2 && c < 0xC2)) return 0;
+        unsigned long value = length == 1 ? c : c & (0x7F >> length);
+        for (int i = 1; i < length; i++) {
+            if ((text[i] & 0xC0) != 0x80) return 0;
+            value = (value << 6) | (text[i] & 0x3F);
+        }
+        if ((length == 3 && value < 0x800) || (length == 4 && value < 0x10000) || value > 0x10FFFF ||
+            (value >= 0xD800 && value <= 0xDFFF))
+            return 0;
+        text += length;
+    }
+    return 1;
+}
+
+/* The local path of a file URI (file:///p, file:/p, file://localhost/p), percent-decoded; 0 if
+   ``uri`` is none. */
+static int uriPath(const char *uri, char *path, size_t size) {
+    const char *p;
+    if (strncmp(uri, "file://localhost/", 17) == 0) p = uri + 16;
+    else if (strncmp(uri, "file:///", 8) == 0) p = uri + 7;
+    else if (strncmp(uri, "file:/", 6) == 0 && uri[6] != '/') p = uri + 5;
+    else return 0;
+    size_t n = 0;
+    for (; *p && n + 1 < size; p++) {
+        unsigned hex;
+        if (*p == '%' && sscanf(p + 1, "%2x", &hex) == 1 && isxdigit((unsigned char)p[1]) &&
+            isxdigit((unsigned char)p[2])) {
+            path[n++] = (char)hex;
+            p += 2;
+        } else {
+            path[n++] = *p;
+        }
+    }
+    path[n] = '\0';
+#ifdef _WIN32
+    if (path[0] == '/' && path[1] && path[2] == ':') memmove(path, path + 1, n); /* file:///C:/... */
+#endif
+    return 1;
+}
+
+/* Whether the file ``folder``/``name`` can be read; else its reason into ``out``. */
+static int readable(const char *folder, const char *name, char *out, size_t size) {
+    char path[MAX_PATH_BYTES];
+    snprintf(path, sizeof(path), "%s%s%s", folder, folder[0] && folder[strlen(folder) - 1] == '/' ? "" : "/", name);
+    FILE *file = fopen(path, "rb");
+    if (file) {
+        fclose(file);
+        return 1;
+    }
+    snprintf(out, size, "the model file %s cannot be read: %s", path, strerror(errno));
+    return 0;
+}
+
+const char *instanceProblem(const char *instanceName, const char *resources, int uri, char *out, size_t size) {
+    if (instanceName && !validUtf8((const unsigned char *)instanceName)) {
+        snprintf(out, size, "instanceName is not UTF-8 text; the FMU names its Python instance with it");
+        return out;
+    }
+    if (!resources) return NULL; /* the layer's own checks say so where it matters */
+    char folder[MAX_PATH_BYTES], module[256] = "";
+    if (uri && !uriPath(resources, folder, sizeof(folder))) {
+        snprintf(out, size, "resourceLocation %.512s is not a file URI (file:///...); this FMU runs its Python model "
+                 "from its resources folder", resources);
+        return out;
+    }
+    if (!uri) snprintf(folder, sizeof(folder), "%s", resources);
+    if (!readable(folder, "slavemodule.txt", out, size)) return out;
+    char path[MAX_PATH_BYTES + 32];
+    snprintf(path, sizeof(path), "%s/slavemodule.txt", folder);
+    FILE *file = fopen(path, "r");
+    if (!file || !fgets(module, sizeof(module), file)) module[0] = '\0';
+    if (file) fclose(file);
+    module[strcspn(module, "\r\n")] = '\0';
+    if (!module[0]) {
+        snprintf(out, size, "%s names no module", path);
+        return out;
+    }
+    snprintf(path, sizeof(path), "%s.py", module);
+    return readable(folder, path, out, size) ? NULL : out;
 }
 
 char *copyString(const char *text) {

@@ -95,6 +95,13 @@ int stepAllowed(double time, double point, double step, double *tolerance, char 
 void refusalText(char *text, size_t size, const char *instance, const char *function, const char *format,
                  va_list args);
 
+/* Why an instance named ``instanceName`` with its resources at ``resources`` (a file URI where
+   ``uri``, FMI 2.0's resourceLocation, else a path, FMI 3.0's resourcePath) cannot be made, or
+   NULL: a name that is not UTF-8 (pythonfmu cannot make a Python string of it), a resources
+   folder whose model files cannot be read (pythonfmu would crash on them). The text is written
+   into ``out``. */
+const char *instanceProblem(const char *instanceName, const char *resources, int uri, char *out, size_t size);
+
 /* A copy of ``text`` (malloc'd), NULL if there is no memory. */
 char *copyString(const char *text);
 

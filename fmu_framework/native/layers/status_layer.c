@@ -231,6 +231,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!problem && guid[0] && (!fmuGUID || strcmp(fmuGUID, guid) != 0))
         problem = "the GUID is not this FMU's: the importer read the modelDescription.xml of another build "
                   "of the FMU; import the FMU again";
+    char reason[MAX_MESSAGE];
+    if (!problem) problem = instanceProblem(instanceName, resourceLocation, 1, reason, sizeof(reason));
     Layer *l = problem ? NULL : (Layer *)calloc(1, sizeof(Layer));
     if (!problem && (!l || !(l->instanceName = copyString(instanceName)))) problem = "no memory for the instance";
     if (problem) {

@@ -392,6 +392,8 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
         tokenProblem = 1;
     } else if (!failure && !problem && !resourcePath)
         problem = "resourcePath is NULL; this FMU runs its Python model from its resources folder";
+    char files[MAX_MESSAGE];
+    if (!problem) problem = instanceProblem(instanceName, resourcePath, 0, files, sizeof(files));
     Layer *l = problem ? NULL : (Layer *)calloc(1, sizeof(Layer));
     if (!problem && (!l || !(l->instanceName = copyString(instanceName)))) problem = "no memory for the instance";
     if (problem) {

@@ -479,6 +479,8 @@ static void presentPython(Present *present) {
     }
 }
 
+static int standardLibrary(int minor, char paths[2][PATH_BYTES + 64]);
+
 /* Joins the initialized Python ``present`` if this FMU can run on it, bringing a self-contained
    FMU's packed modules onto its path; NULL, or why not (static). */
 static const char *join(const Present *present, const char *binaryFolder, char *chosen, size_t size) {
@@ -526,6 +528,8 @@ static const char *join(const Present *present, const char *binaryFolder, char *
         snprintf(paths[nPaths++], sizeof(paths[0]), "%s/python3.%d/python3%d.zip", resolved, record.packedMinor,
                  record.packedMinor);
         snprintf(paths[nPaths++], sizeof(paths[0]), "%s/python3.%d/lib-dynload", resolved, record.packedMinor);
+    } else if (standardLibrary(minor, paths)) {
+        nPaths = 2; /* appended: only what the running interpreter lacks is taken from it */
     }
     const char *problem = NULL;
     int gil = ensure();
@@ -554,35 +558,85 @@ static const char *join(const Present *present, const char *binaryFolder, char *
     release(gil);
     if (problem) return problem;
     chosenAlive = present->api.isInitialized;
-    snprintf(chosen, size, "the Python already in this process: Python %s, %s%s", version, present->where,
-             nPaths ? ", with this FMU's packed modules on its path" : "");
+    snprintf(chosen, size, "the Python already in this process: Python %s, %s%s%s%s%s", version, present->where,
+             record.packed[0] ? ", with this FMU's packed modules on its path" : "",
+             !record.packed[0] && nPaths ? ", with the standard library " : "",
+             !record.packed[0] && nPaths ? paths[0] : "", !record.packed[0] && nPaths ? " on its path" : "");
     return NULL;
 }
 
-/* The Pythons this user's builds ran in, tried in the order listed: the build writes
-   <config>/gantry-crane-fmus/pythons.txt (fmu_framework/build.py), one "3.X<TAB>library<TAB>home"
-   a line; 1, 0 or -1 as tryLibrary. */
-static int tryUserPythons(const char *binaryFolder, char *chosen, size_t size, char *failure, size_t failureSize) {
-    char path[PATH_BYTES], line[3 * PATH_BYTES], what[PATH_BYTES + 64];
+/* The Pythons this user's builds ran in: the build writes <config>/gantry-crane-fmus/pythons.txt
+   (fmu_framework/runtime_record.py), one "3.X<TAB>library<TAB>home" a line. */
+#define MAX_USER_PYTHONS 16
+typedef struct {
+    int minor;
+    char library[PATH_BYTES], home[PATH_BYTES];
+} UserPython;
+
+/* Reads the list into ``list`` (at most MAX_USER_PYTHONS) and its file's path into ``path``;
+   their count, 0 where no build ran as this user. */
+static int readUserPythons(UserPython list[], char *path, size_t size) {
+    char line[3 * PATH_BYTES];
     const char *config = getenv("XDG_CONFIG_HOME"), *home = getenv("HOME");
-    if (config && config[0] == '/') snprintf(path, sizeof(path), "%s/gantry-crane-fmus/pythons.txt", config);
-    else if (home && home[0] == '/') snprintf(path, sizeof(path), "%s/.config/gantry-crane-fmus/pythons.txt", home);
+    if (config && config[0] == '/') snprintf(path, size, "%s/gantry-crane-fmus/pythons.txt", config);
+    else if (home && home[0] == '/') snprintf(path, size, "%s/.config/gantry-crane-fmus/pythons.txt", home);
     else return 0;
     FILE *file = fopen(path, "r");
-    if (!file) return 0; /* no build ran as this user: nothing to try, nothing to say */
-    int result = 0;
-    snprintf(what, sizeof(what), "the Python of this user's FMU builds (%s)", path);
-    while (result == 0 && fgets(line, sizeof(line), file)) {
+    if (!file) return 0;
+    int n = 0;
+    while (n < MAX_USER_PYTHONS && fgets(line, sizeof(line), file)) {
         line[strcspn(line, "\r\n")] = '\0';
         char *library = strchr(line, '\t');
         char *prefix = library ? strchr(library + 1, '\t') : NULL;
-        if (!prefix) continue;
-        *library++ = '\0';
+        if (!prefix || sscanf(line, "3.%d", &list[n].minor) != 1) continue;
         *prefix++ = '\0';
-        result = tryLibrary(binaryFolder, what, library, prefix, chosen, size, failure, failureSize);
+        snprintf(list[n].library, PATH_BYTES, "%s", library + 1);
+        snprintf(list[n].home, PATH_BYTES, "%s", prefix);
+        n++;
     }
     fclose(file);
+    return n;
+}
+
+/* Tries the Pythons of this user's builds, the version this FMU was built with first; 1, 0 or -1
+   as tryLibrary. */
+static int tryUserPythons(const char *binaryFolder, char *chosen, size_t size, char *failure, size_t failureSize) {
+    static UserPython list[MAX_USER_PYTHONS];
+    char path[PATH_BYTES], what[PATH_BYTES + 64];
+    int n = readUserPythons(list, path, sizeof(path)), result = 0;
+    snprintf(what, sizeof(what), "the Python of this user's FMU builds (%s)", path);
+    for (int pass = 0; pass < 2 && result == 0; pass++)
+        for (int i = 0; i < n && result == 0; i++)
+            if ((list[i].minor == record.minor) == (pass == 0))
+                result = tryLibrary(binaryFolder, what, list[i].library, list[i].home, chosen, size, failure,
+                                    failureSize);
     return result;
+}
+
+/* A standard library of Python 3.minor on this machine, for a plain FMU that joins an interpreter
+   without one (a self-contained FMU's, isolated, holds only the modules its own model imports):
+   PYTHONHOME, the Pythons of this user's builds, /usr/local and /usr. Its folder and its extension
+   modules' into ``paths``; 0 if none is found. */
+static int standardLibrary(int minor, char paths[2][PATH_BYTES + 64]) {
+    static UserPython list[MAX_USER_PYTHONS];
+    char file[PATH_BYTES];
+    int n = readUserPythons(list, file, sizeof(file));
+    const char *user = getenv("PYTHONHOME");
+    const char *homes[MAX_USER_PYTHONS + 3];
+    int count = 0;
+    if (user && *user) homes[count++] = user;
+    for (int i = 0; i < n; i++)
+        if (list[i].minor == minor) homes[count++] = list[i].home;
+    homes[count++] = "/usr/local";
+    homes[count++] = "/usr";
+    for (int i = 0; i < count; i++) {
+        if (!landmark(homes[i], minor)) continue;
+        const char *lib = strcmp(homes[i], "/") == 0 ? "" : homes[i];
+        snprintf(paths[0], sizeof(paths[0]), "%s/lib/python3.%d", lib, minor);
+        snprintf(paths[1], sizeof(paths[1]), "%s/lib/python3.%d/lib-dynload", lib, minor);
+        return 1;
+    }
+    return 0;
 }
 
 static const char *ensure(const char *binaryFolder, char *chosen, size_t size) {
