@@ -301,7 +301,7 @@ def packed_starter(installation, platform, cache, version):
                             + platform.encode()).hexdigest()[:16]
     path = cache / f"packed_python-{installation.runtime}-{platform}-{digest}{suffix}"
     if not path.exists():
-        packing.starter(installation, path, lambda sources, out, extra: compile_library(
+        packing.starter(installation, source, path, lambda sources, out, extra: compile_library(
             target, sources, out, [*extra, *(flag for flag in flags if flag.startswith("-f"))]))
     return path
 

@@ -303,14 +303,14 @@ def _zipped_standard_library(selection):
     return buffer.getvalue()
 
 
-def starter(installation, destination, compile_c):
-    """Compile native/runtime/packed_python.c against ``installation``'s headers into ``destination``
-    with ``compile_c(sources, destination, flags)``."""
+def starter(installation, source, destination, compile_c):
+    """Compile ``source`` (native/runtime/packed_python.c) against ``installation``'s headers into
+    ``destination`` with ``compile_c(sources, destination, flags)``."""
     if installation.include is None:
         raise PackingError(f"the Python {installation.version[0]}.{installation.version[1]} headers (Python.h) are "
                            "not installed, and the starter of the packed interpreter is built against them (Debian: "
                            f"apt-get install python{installation.version[0]}.{installation.version[1]}-dev)")
-    compile_c([Path(__file__).with_name("native") / "packed_python.c"], destination, [f"-I{installation.include}"])
+    compile_c([source], destination, [f"-I{installation.include}"])
 
 
 def pack(fmu, platform, installation, imported, carried, starter_library, initialized):
