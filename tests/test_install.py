@@ -84,6 +84,21 @@ def test_the_wheel_and_the_sdist_hold_every_file_of_the_packages(dists):
     assert set(packaged) | {"pyproject.toml", "README.md"} <= in_sdist - {""}, f"missing from {top}"
 
 
+def test_the_wheel_and_the_sdist_carry_the_licence_text(dists):
+    wheel, sdist, _ = dists
+    text = (ROOT / "LICENSE").read_bytes()
+    assert text.startswith(b"MIT License") and b"Copyright (c) 2026 The gantry-crane FMU developers" in text
+    with zipfile.ZipFile(wheel) as archive:
+        # setuptools 72 and later write .dist-info/licenses/LICENSE, older ones .dist-info/LICENSE
+        copies = [n for n in archive.namelist() if n.split("/")[0].endswith(".dist-info") and n.endswith("/LICENSE")]
+        assert len(copies) == 1, archive.namelist()
+        assert archive.read(copies[0]) == text
+        assert "License-File: LICENSE" in archive.read(copies[0].split("/")[0] + "/METADATA").decode()
+    with tarfile.open(sdist) as archive:
+        top = archive.getnames()[0].split("/")[0]
+        assert archive.extractfile(f"{top}/LICENSE").read() == text
+
+
 def _environment(tmp_path, dist):
     """A fresh venv with ``dist`` installed (see the module docstring); returns its python."""
     venv = tmp_path / "venv"
