@@ -71,6 +71,9 @@ FRAMEWORK_RUNTIME = ("__init__.py", "units.py", "variables.py", "model.py")
 #: (advapi32: the registry, where python_runtime.c finds a Python on Windows)
 _LINUX = ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl", "-lpthread"])
 _WINDOWS = ("x86_64-windows-gnu", ".dll", ["-ladvapi32"])
+#: the flags of every compilation; -s strips the symbol tables and the debug information, which
+#: name the build machine's folders (the sources' and Zig's C library's paths)
+COMPILE_FLAGS = ("-shared", "-O2", "-s", "-Wall", "-Wextra", "-Werror")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -256,8 +259,8 @@ def compile_library(target, sources, destination, flags=()):
     the FMI headers and warnings as errors."""
     with tempfile.TemporaryDirectory(prefix="native_") as scratch:
         output = Path(scratch) / destination.name
-        command = [sys.executable, "-m", "ziglang", "cc", "-target", target, "-shared", "-O2", "-Wall",
-                   "-Wextra", "-Werror", f"-I{FMI_HEADERS}", "-o", str(output), *map(str, sources), *flags]
+        command = [sys.executable, "-m", "ziglang", "cc", "-target", target, *COMPILE_FLAGS, f"-I{FMI_HEADERS}",
+                   "-o", str(output), *map(str, sources), *flags]
         result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode != 0:
             raise BuildError(f"compiling {destination.name} for {target} failed:\n{' '.join(command)}\n"
@@ -275,7 +278,7 @@ def compile_status_layer(platform, destination, version=VERSIONS["2"]):
 def status_layer(platform, cache, version=VERSIONS["2"]):
     """The compiled status layer for a platform, compiled once per source version into ``cache``."""
     digest = hashlib.sha256(b"".join(path.read_bytes() for path in version.native_sources)
-                            + platform.encode()).hexdigest()[:16]
+                            + platform.encode() + " ".join(COMPILE_FLAGS).encode()).hexdigest()[:16]
     path = cache / f"{version.layer.stem}-{platform}-{digest}{version.platforms[platform][1]}"
     if not path.exists():
         compile_status_layer(platform, path, version)
@@ -298,7 +301,7 @@ def packed_starter(installation, platform, cache, version):
     source = RUNTIME / "packed_python.c"
     target, suffix, flags, *_ = version.platforms[platform]
     digest = hashlib.sha256(source.read_bytes() + str(installation.include).encode()
-                            + platform.encode()).hexdigest()[:16]
+                            + platform.encode() + " ".join(COMPILE_FLAGS).encode()).hexdigest()[:16]
     path = cache / f"packed_python-{installation.runtime}-{platform}-{digest}{suffix}"
     if not path.exists():
         packing.starter(installation, source, path, lambda sources, out, extra: compile_library(
