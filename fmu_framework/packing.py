@@ -2,7 +2,9 @@
 
 ``python build_fmus.py --self-contained`` adds, for the platform the build runs on::
 
-    binaries/<platform>/libpython3.X.so.1.0     linux: the build's shared CPython, stripped
+    binaries/<platform>/libpython3.X.so.1.0     linux: the build's shared CPython, stripped (each
+                                                 packed ELF file also loses its RUNPATH, and
+                                                 libpython its compiled-in prefix: scrub.py)
     binaries/<platform>/python3X.dll, python3.dll   windows: the same, with vcruntime140*.dll
     binaries/<platform>/python3.X/python3X.zip  the standard-library modules the FMU imports,
                                                  as sources and unchecked-hash .pyc, stored
@@ -43,6 +45,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
+from . import scrub
+
 #: the libraries every Linux system has (glibc's): never packed, their versions are the floor
 GLIBC_LIBRARIES = ("libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "librt.so.1", "libutil.so.1",
                    "ld-linux-x86-64.so.2", "ld-linux-aarch64.so.1", "libresolv.so.2")
@@ -80,6 +84,9 @@ class Installation:
         The folder of its extension modules (lib-dynload, DLLs).
     include : Path or None
         The folder of Python.h, for the starter; None where the headers are not installed.
+    prefixes : tuple of str
+        The folders compiled into the interpreter's library as its installation (configure's
+        --prefix and --exec-prefix; linux), which the packed copy does not name (scrub.py).
     """
 
     platform: str
@@ -88,6 +95,7 @@ class Installation:
     stdlib: Path
     extensions: Path
     include: Path = None
+    prefixes: tuple = ()
 
     @property
     def runtime(self):
@@ -122,8 +130,9 @@ def this_installation():
     library = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
     if not library.is_file():
         raise PackingError(f"this Python's shared library {library} is missing")
+    prefixes = tuple(dict.fromkeys(sysconfig.get_config_var(name) for name in ("prefix", "exec_prefix")))
     return Installation("linux", version, (library,), Path(sysconfig.get_paths()["stdlib"]),
-                        Path(sysconfig.get_config_var("DESTSHARED")), include)
+                        Path(sysconfig.get_config_var("DESTSHARED")), include, prefixes)
 
 
 def windows_installation(prefix, version, include=None):
@@ -330,16 +339,23 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
         files.append({"path": arcname, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()})
 
     with tempfile.TemporaryDirectory(prefix="packed-") as scratch:
-        def stripped(source):
+        def stripped(source, prefixes=()):
+            """``source`` stripped, without its RUNPATH and the ``prefixes`` compiled into it (scrub.py)."""
             if installation.platform != "linux":
                 return Path(source)  # python.org's DLLs carry no symbols to strip
             target = Path(scratch) / Path(source).name
             _strip(source, target)
+            try:
+                scrub.without_runpath(target)
+                for prefix in prefixes:
+                    scrub.without_prefix(target, prefix)
+            except scrub.ScrubError as error:
+                raise PackingError(f"{source}: {error}") from None
             return target
 
         shipped = []  # the ELF files as packed, for the glibc floor
         for library in installation.libraries:
-            shipped.append(stripped(library))
+            shipped.append(stripped(library, installation.prefixes if library == installation.libraries[0] else ()))
             add(f"{binaries}/{library.name}", source=shipped[-1])
         add(f"{runtime}/{installation.zip_name}", data=_zipped_standard_library(selection))
         for source, name in selection.extensions:
