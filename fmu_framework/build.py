@@ -8,7 +8,8 @@ The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in `
                                       versions' layers share, native/layers/layer_common.c, and the
                                       guard of pythonfmu's exit, native/runtime/exit_guard.c), which loads
     binaries/linux64/pythonfmu-export.so   pythonfmu's own export library
-    binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows
+    binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows (a
+                                      self-contained FMU has the build's platform only)
                                       (FMI 3.0: binaries/x86_64-linux and x86_64-windows, the
                                       layer native/layers/status_layer3.c and pythonfmu3's library)
     resources/python-runtime.txt      the Python the build ran in, for a host that has none
@@ -326,19 +327,22 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
         The FMI version, "2" or "3" (a key of ``VERSIONS``).
     self_contained : bool
         Also pack the Python runtime this build runs in, for the build's platform (packing.py):
-        the FMU then needs no Python on the target machine.
+        the FMU then needs no Python on the target machine. It carries that platform's binaries
+        only, since another platform's would need an installed Python, and its modelDescription
+        declares needsExecutionTool="false" for every binary it has.
     """
     if fmi not in VERSIONS:
         raise BuildError(f"FMI version {fmi!r} is not built here; the versions are {', '.join(VERSIONS)}")
     version = VERSIONS[fmi]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    installation = None
+    installation, platforms = None, list(version.platforms)
     if self_contained:
         try:
             installation = packing.this_installation()
         except packing.PackingError as error:
             raise BuildError(f"{class_name}: {error}") from None
+        platforms = [build_platform(version)]
     model_class = getattr(importlib.import_module(model_module), class_name)
     sources = packed_sources(model_module, version)
     digest = hashlib.sha256()
@@ -360,7 +364,8 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
         entry = entry_module3(unique, model_module, class_name)
 
     contents = {"modelDescription.xml": xml}  # path in the FMU -> bytes, or the file to copy
-    for platform, (_, suffix, *_) in version.platforms.items():
+    for platform in platforms:
+        suffix = version.platforms[platform][1]
         log(f"  {class_name}: status layer for {platform}")
         contents[f"binaries/{platform}/{class_name}{suffix}"] = status_layer(platform, out_dir / ".native", version)
         contents[f"binaries/{platform}/{INNER_LIBRARY}{suffix}"] = version.export_library(platform)

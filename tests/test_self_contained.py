@@ -254,6 +254,21 @@ def test_each_self_contained_fmu_records_what_it_packed_and_stays_under_10_mb(fm
         assert record["glibc"] and tuple(map(int, record["glibc"].split("."))) >= (2, 17)
 
 
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_every_binary_a_self_contained_fmu_carries_has_the_packed_runtime_beside_it(fmi, contained):
+    """needsExecutionTool="false" holds for each binary: there is only the build's platform."""
+    for model, path in contained[fmi].items():
+        with zipfile.ZipFile(path) as fmu:
+            names = set(fmu.namelist())
+            record = json.loads(fmu.read(packing.RECORD))
+            description = fmu.read("modelDescription.xml").decode()
+        folders = {name.split("/")[1] for name in names if name.startswith("binaries/")}
+        assert folders == {record["platform"]} == {"linux64" if fmi == "2" else "x86_64-linux"}, (model, folders)
+        assert f"binaries/{record['platform']}/{model}.so" in names
+        assert f"binaries/{record['platform']}/libpython{sys.version_info[0]}.{sys.version_info[1]}.so.1.0" in names
+        assert 'needsExecutionTool="false"' in description
+
+
 def test_the_plain_fmus_say_they_need_an_execution_tool(fmus, fmus3):
     for models in (fmus, fmus3):
         with zipfile.ZipFile(models["CranePlant"]) as fmu:
@@ -269,6 +284,9 @@ def test_the_closed_loop_has_one_runtime_for_the_fmus_inside(closed_loop):
     assert sum(n.endswith(".so.1.0") and "libpython" in n for n in names) == 1
     assert packing.RECORD in names and not any(n.endswith(packing.RECORD) and n != packing.RECORD for n in names)
     assert len(records) == 2 and all("packed ../../../../binaries/linux64 " in text for text in texts)
+    # the container has the platforms of the FMUs inside: those have linux64 only
+    assert {n.split("/")[1] for n in names if n.startswith("binaries/")} == {"linux64"}
+    assert {n.split("/")[3] for n in names if re.match(r"resources/[^/]+/binaries/", n)} == {"linux64"}
 
 
 # --- the selection of a Windows installation (it cannot run here; its layout can) ---------------
