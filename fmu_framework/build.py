@@ -53,7 +53,7 @@ import fmpy
 import pythonfmu
 import pythonfmu3
 
-from . import model_description, model_description3, packing
+from . import licenses, model_description, model_description3, packing
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
@@ -377,6 +377,13 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
     if readme.exists():
         contents["documentation/README.md"] = readme
 
+    try:
+        project_license = licenses.project_text(PROJECT_ROOT)
+        carried = licenses.carried(version.runtime.__name__, INNER_LIBRARY,
+                                   [version.platforms[platform][1] for platform in platforms])
+    except licenses.LicenseError as error:
+        raise BuildError(f"{class_name}: {error}") from None
+
     fmu_path = out_dir / f"{class_name}.fmu"
     partial = fmu_path.with_suffix(".fmu.part")
     with tempfile.TemporaryDirectory(prefix="probe_") as scratch, \
@@ -385,8 +392,11 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
         for name, content in contents.items():
             fmu.write(content, name) if isinstance(content, Path) else fmu.writestr(name, content)
         if installation is not None:
-            record += _pack_runtime(fmu, contents, class_name, fmi, out_dir, installation, Path(scratch), log)
+            lines, packed = _pack_runtime(fmu, contents, class_name, fmi, out_dir, installation, Path(scratch), log)
+            record += lines
+            carried += packed
         fmu.writestr("resources/python-runtime.txt", record)
+        licenses.write(fmu, project_license, carried)
     partial.replace(fmu_path)  # never leave a half-written FMU under the final name
     log(f"  {class_name}: {fmu_path}")
     return fmu_path
@@ -394,7 +404,8 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
 
 def _pack_runtime(fmu, contents, class_name, fmi, out_dir, installation, scratch, log):
     """Pack the runtime of ``installation`` into ``fmu``, the modules found by running the FMU's
-    ``contents`` extracted into ``scratch``; returns the lines for python-runtime.txt."""
+    ``contents`` extracted into ``scratch``; returns the lines for python-runtime.txt and the
+    licences of what was packed."""
     version = VERSIONS[fmi]
     platform = build_platform(version)
     for name, content in contents.items():
@@ -409,7 +420,8 @@ def _pack_runtime(fmu, contents, class_name, fmi, out_dir, installation, scratch
         imported, initialized = packing.probe(scratch, class_name, fmi, token, 0.005)
         starter = packed_starter(installation, platform, out_dir / ".native", version)
         log(f"  {class_name}: packing Python {installation.version[0]}.{installation.version[1]} for {platform}")
-        return "".join(f"{line}\n" for line in packing.pack(fmu, platform, installation, imported,
-                                                             scratch / "resources", starter, initialized))
+        lines, packed = packing.pack(fmu, platform, installation, imported, scratch / "resources", starter,
+                                     initialized)
+        return "".join(f"{line}\n" for line in lines), packed
     except packing.PackingError as error:
         raise BuildError(f"{class_name}: {error}") from None

@@ -45,7 +45,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from . import scrub
+from . import licenses, scrub
 
 #: the libraries every Linux system has (glibc's): never packed, their versions are the floor
 GLIBC_LIBRARIES = ("libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "librt.so.1", "libutil.so.1",
@@ -59,6 +59,13 @@ WINDOWS_SYSTEM = re.compile(r"^(api-ms-win-.*|ext-ms-.*|kernel32|user32|advapi32
                             r"ucrtbase|msvcrt|setupapi|psapi|userenv|netapi32|mpr)\.dll$", re.IGNORECASE)
 #: what the packed interpreter's runtime folder is called: python3.X
 RECORD = "resources/packed-python.json"
+#: what the build changes in the CPython files it packs, by platform, for CPython's licence
+#: (the PSF licence asks a work derived from Python for a summary of the changes)
+CHANGES = {"linux": "changed by the build: the library and the extension modules stripped of their symbol tables "
+                    "(GNU strip) and of their RUNPATH, the installation folder compiled into the library overwritten "
+                    "with slashes, the standard-library modules zipped with their compiled .pyc; nothing else",
+           "windows": "changed by the build: the standard-library modules zipped with their compiled .pyc; the DLLs "
+                      "as installed"}
 
 
 class PackingError(RuntimeError):
@@ -324,7 +331,9 @@ def starter(installation, source, destination, compile_c):
 
 def pack(fmu, platform, installation, imported, carried, starter_library, initialized):
     """Write the runtime into the open ``fmu`` (a ZipFile) for the FMI platform folder ``platform``
-    (linux64, x86_64-linux ...); returns the lines it adds to resources/python-runtime.txt.
+    (linux64, x86_64-linux ...); returns the lines it adds to resources/python-runtime.txt and
+    the licenses.License of each component packed (their texts are written by the caller, with
+    the entry point that lists them).
 
     ``imported`` and ``carried`` are as ``select`` takes them; ``starter_library`` is the compiled
     native/runtime/packed_python.c; ``initialized`` says whether the probe ran the FMU's steps."""
@@ -332,11 +341,21 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
     binaries = f"binaries/{platform}"
     runtime = f"{binaries}/{installation.runtime}"
     files = []
+    dependency_folder = "libs" if installation.platform == "linux" else installation.extension_folder
+    try:
+        python = licenses.cpython(installation, platform_module.python_version(), CHANGES[installation.platform])
+        # python.org's Windows LICENSE.txt carries the licences of the DLLs its installer puts in DLLs\
+        owners = [licenses.debian_library(source, f"{runtime}/{dependency_folder}/{name}")
+                  if installation.platform == "linux" else python for source, name in selection.dependencies]
+    except licenses.LicenseError as error:
+        raise PackingError(str(error)) from None
 
-    def add(arcname, data=None, source=None):
+    def add(arcname, license, data=None, source=None):
+        """Pack a file, recorded with its size, its hash and the path of its licence in the FMU."""
         data = data if data is not None else Path(source).read_bytes()
         fmu.writestr(arcname, data)
-        files.append({"path": arcname, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()})
+        files.append({"path": arcname, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(),
+                      "license": license})
 
     with tempfile.TemporaryDirectory(prefix="packed-") as scratch:
         def stripped(source, prefixes=()):
@@ -356,17 +375,17 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
         shipped = []  # the ELF files as packed, for the glibc floor
         for library in installation.libraries:
             shipped.append(stripped(library, installation.prefixes if library == installation.libraries[0] else ()))
-            add(f"{binaries}/{library.name}", source=shipped[-1])
-        add(f"{runtime}/{installation.zip_name}", data=_zipped_standard_library(selection))
+            add(f"{binaries}/{library.name}", python.path, source=shipped[-1])
+        add(f"{runtime}/{installation.zip_name}", python.path, data=_zipped_standard_library(selection))
         for source, name in selection.extensions:
             shipped.append(stripped(source))
-            add(f"{runtime}/{installation.extension_folder}/{name}", source=shipped[-1])
-        dependency_folder = "libs" if installation.platform == "linux" else installation.extension_folder
-        for source, name in selection.dependencies:
+            add(f"{runtime}/{installation.extension_folder}/{name}", python.path, source=shipped[-1])
+        for (source, name), owner in zip(selection.dependencies, owners):
             shipped.append(stripped(source))
-            add(f"{runtime}/{dependency_folder}/{name}", source=shipped[-1])
+            add(f"{runtime}/{dependency_folder}/{name}", owner.path, source=shipped[-1])
         shipped.append(Path(starter_library))
-        add(f"{runtime}/start{Path(starter_library).suffix}", source=starter_library)
+        # the starter is the project's own (native/runtime/packed_python.c): its MIT licence heads the entry point
+        add(f"{runtime}/start{Path(starter_library).suffix}", licenses.ENTRY, source=starter_library)
         floor = glibc_floor(shipped) if installation.platform == "linux" else None
 
     record = {
@@ -379,12 +398,13 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
         "probe": "instantiated, initialized, three steps, terminated, freed" if initialized else
                  "instantiated and freed (the model does not initialize without its peer)",
         "files": files,
+        "licenses": {entry.path: entry.component for entry in [python, *owners]},
     }
     fmu.writestr(RECORD, json.dumps(record, indent=2) + "\n")
     lines = [f"packed . {installation.version[0]}.{installation.version[1]}"]
     if installation.platform == "linux":
         lines += [f"preload {installation.runtime}/libs/{name}" for _, name in reversed(selection.dependencies)]
-    return lines
+    return lines, [python, *owners]
 
 
 def share_runtime(container):
@@ -402,12 +422,14 @@ def share_runtime(container):
     embedded = sorted({name.split("/")[1] for name in entries if re.fullmatch(r"resources/[^/]+/" + RECORD, name)})
     if not embedded:
         return None
-    kept, zips, records, texts, preloads = {}, {}, [], {}, []
+    kept, zips, records, texts, preloads, licensed = {}, {}, [], {}, [], {}
     runtime_line = re.compile(r"^(?:packed|preload) .*\n?", re.MULTILINE)
     for folder in embedded:
         prefix = f"resources/{folder}/"
         record = json.loads(entries.pop(prefix + RECORD))
         records.append(record)
+        for entry in record["files"]:  # the licence texts stay in the embedded FMUs' documentation/
+            licensed.setdefault(entry["path"], prefix + entry["license"])
         for path in {entry["path"] for entry in record["files"]}:
             data = entries.pop(prefix + path)
             if path.endswith(".zip"):
@@ -429,9 +451,13 @@ def share_runtime(container):
             for name in sorted(members):
                 merged.writestr(name, members[name])
         kept[path] = buffer.getvalue()
-    files = [{"path": path, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    files = [{"path": path, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(), "license": licensed[path]}
              for path, data in sorted(kept.items())]
     merged_record = {**records[0], "bytes": sum(entry["bytes"] for entry in files),
+                     "licenses": {f"resources/{folder}/{license}": component
+                                  for folder, record in zip(embedded, records)
+                                  for license, component in record["licenses"].items()
+                                  if f"resources/{folder}/{license}" in licensed.values()},
                      "modules": sorted({name for record in records for name in record["modules"]}),
                      "probe": "; ".join(sorted({record["probe"] for record in records})),
                      "shared by": embedded, "files": files}

@@ -281,9 +281,11 @@ def test_the_closed_loop_has_one_runtime_for_the_fmus_inside(closed_loop):
         names = fmu.namelist()
         records = [n for n in names if n.endswith("resources/python-runtime.txt")]
         texts = [fmu.read(n).decode() for n in records]
+        record = json.loads(fmu.read(packing.RECORD))
     assert sum(n.endswith(".so.1.0") and "libpython" in n for n in names) == 1
     assert packing.RECORD in names and not any(n.endswith(packing.RECORD) and n != packing.RECORD for n in names)
     assert len(records) == 2 and all("packed ../../../../binaries/linux64 " in text for text in texts)
+    assert all(entry["license"] in names for entry in record["files"])  # in the embedded FMUs' documentation/
     # the container has the platforms of the FMUs inside: those have linux64 only
     assert {n.split("/")[1] for n in names if n.startswith("binaries/")} == {"linux64"}
     assert {n.split("/")[3] for n in names if re.match(r"resources/[^/]+/binaries/", n)} == {"linux64"}
