@@ -24,6 +24,11 @@ The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in `
     resources/<unique>/...            the model's package, crane/, the runtime of
                                       fmu_framework/ with the version's slave (fmi2.py or
                                       fmi3.py) and pythonfmu's (pythonfmu3's) runtime modules
+    documentation/README.md           the model package's README
+    documentation/index.html          the same as a page (readme_html.py), the entry point both
+                                      standards name, with this FMU's own variable table
+    documentation/licenses/           license.txt, the project's licence and the list of the other
+                                      components, and each one's licence text (licenses.py)
 
 ``<unique>`` is the model identifier with a hash of everything packed, so two FMUs, or two
 builds of one FMU, never share a Python module name in one process (pythonfmu issue 228). The
@@ -53,7 +58,7 @@ import fmpy
 import pythonfmu
 import pythonfmu3
 
-from . import licenses, model_description, model_description3, packing
+from . import licenses, model_description, model_description3, packing, readme, readme_html
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
@@ -373,9 +378,14 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
     contents[f"resources/{unique}_entry.py"] = entry.encode()
     for path in sorted(sources):
         contents[f"resources/{unique}/{path}"] = sources[path].encode()
-    readme = PROJECT_ROOT / model_module.split(".")[0] / "README.md"
-    if readme.exists():
-        contents["documentation/README.md"] = readme
+    readme_file = PROJECT_ROOT / model_module.split(".")[0] / "README.md"
+    if not readme_file.is_file():
+        raise BuildError(f"{class_name}: {readme_file} is missing; an FMU's documentation/index.html is made from "
+                         "its model package's README.md")
+    contents["documentation/README.md"] = readme_file
+    # the entry point of the documentation in both standards, with this FMU's own variable table
+    contents["documentation/index.html"] = readme_html.document(
+        readme.for_fmu(readme_file.read_text(encoding="utf-8"), class_name, xml), class_name).encode()
 
     try:
         project_license = licenses.project_text(PROJECT_ROOT)

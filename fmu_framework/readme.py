@@ -14,21 +14,45 @@ _BLOCK = re.compile(r"(<!-- variables: (\w+) -->\n)(.*?)(<!-- end of variables -
 def variable_table(fmu_path):
     """A Markdown table of every variable of an FMU, in the Reference FMUs' columns."""
     with zipfile.ZipFile(fmu_path) as archive:
-        root = ET.fromstring(archive.read("modelDescription.xml"))
-    types = {t.get("name"): [i.get("name") for i in t.iter("Item")] for t in root.iter("SimpleType")}
+        return table_of(ET.fromstring(archive.read("modelDescription.xml")))
+
+
+def _variables(root):
+    """(type, attributes) of each variable of a modelDescription's ``root``, FMI 2.0 or 3.0."""
+    for variable in root.find("ModelVariables"):
+        if variable.tag == "ScalarVariable":  # FMI 2.0: the type and its attributes are its one child
+            yield variable[0].tag, {**variable.attrib, **variable[0].attrib}
+        else:  # FMI 3.0: a String's start is a child, <Start value="..."/>
+            start = variable.find("Start")
+            yield variable.tag, {**variable.attrib, **({"start": start.get("value")} if start is not None else {})}
+
+
+def table_of(root):
+    """The variable table of the modelDescription whose element is ``root``."""
+    types = {}
+    for declared in (*root.iter("SimpleType"), *root.iter("EnumerationType")):
+        items = list(declared.iter("Item"))
+        types[declared.get("name")] = {item.get("value", str(number)): item.get("name")
+                                       for number, item in enumerate(items, start=1)}
     lines = ["| Variable | Start | Unit | Causality | Variability | Description |",
              "|---|---|---|---|---|---|"]
-    for scalar in root.find("ModelVariables"):
-        element = scalar[0]
-        start = element.get("start", "")
-        if element.tag == "Enumeration":
-            start = f"{start} ({types[element.get('declaredType')][int(start) - 1]})"
-        unit = element.get("unit", "")
-        if element.get("min") is not None:
-            unit += f" [{float(element.get('min')):g}, {float(element.get('max')):g}]"
-        lines.append(f"| `{scalar.get('name')}` | {start} | {unit} | {scalar.get('causality')} | "
-                     f"{scalar.get('variability', 'continuous')} | {scalar.get('description', '')} |")
+    for kind, attributes in _variables(root):
+        start = attributes.get("start", "")
+        if kind == "Enumeration":
+            start = f"{start} ({types[attributes['declaredType']][start]})"
+        unit = attributes.get("unit", "")
+        if attributes.get("min") is not None:
+            unit += f" [{float(attributes['min']):g}, {float(attributes['max']):g}]"
+        lines.append(f"| `{attributes['name']}` | {start} | {unit} | {attributes.get('causality')} | "
+                     f"{attributes.get('variability', 'continuous')} | {attributes.get('description', '')} |")
     return "\n".join(lines) + "\n"
+
+
+def for_fmu(text, model, xml):
+    """``text`` with the table of ``model`` generated from the FMU's own modelDescription ``xml``
+    (FMI 2.0 or 3.0: the README's is the FMI 2.0 FMU's)."""
+    return _BLOCK.sub(lambda m: m.group(1) + (table_of(ET.fromstring(xml)) if m.group(2) == model else m.group(3))
+                      + m.group(4), text)
 
 
 def update(text, fmu_paths):
