@@ -16,7 +16,11 @@
                                                  (native/runtime/packed_python.c, built against this
                                                  Python's headers)
     resources/packed-python.json                what was packed: the version, every file with
-                                                 its size and hash, the modules, the glibc floor
+                                                 its size, hash and licence, the modules, the
+                                                 glibc floor
+    resources/packed-python.sha256              every packed file's SHA-256 in sha256sum's format,
+                                                 which the status layer checks the runtime
+                                                 against (native/runtime/manifest.c)
 
 The modules are found by running the model's FMU through its own binary in a bare interpreter
 (probe.py), not from a list: whatever the interpreter, pythonfmu and the model import is packed,
@@ -59,6 +63,8 @@ WINDOWS_SYSTEM = re.compile(r"^(api-ms-win-.*|ext-ms-.*|kernel32|user32|advapi32
                             r"ucrtbase|msvcrt|setupapi|psapi|userenv|netapi32|mpr)\.dll$", re.IGNORECASE)
 #: what the packed interpreter's runtime folder is called: python3.X
 RECORD = "resources/packed-python.json"
+#: the packed files' SHA-256, "HEX  path" a line (sha256sum's format): simple to read in C
+DIGESTS = "resources/packed-python.sha256"
 #: what the build changes in the CPython files it packs, by platform, for CPython's licence
 #: (the PSF licence asks a work derived from Python for a summary of the changes)
 CHANGES = {"linux": "changed by the build: the library and the extension modules stripped of their symbol tables "
@@ -401,10 +407,16 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
         "licenses": {entry.path: entry.component for entry in [python, *owners]},
     }
     fmu.writestr(RECORD, json.dumps(record, indent=2) + "\n")
+    fmu.writestr(DIGESTS, _digests(files))
     lines = [f"packed . {installation.version[0]}.{installation.version[1]}"]
     if installation.platform == "linux":
         lines += [f"preload {installation.runtime}/libs/{name}" for _, name in reversed(selection.dependencies)]
     return lines, [python, *owners]
+
+
+def _digests(files):
+    """The text of resources/packed-python.sha256 for the record's ``files``: paths from the FMU's root."""
+    return "".join(f"{entry['sha256']}  {entry['path']}\n" for entry in files)
 
 
 def share_runtime(container):
@@ -427,6 +439,7 @@ def share_runtime(container):
     for folder in embedded:
         prefix = f"resources/{folder}/"
         record = json.loads(entries.pop(prefix + RECORD))
+        entries.pop(prefix + DIGESTS, None)  # the container's own lists the shared runtime (older builds had none)
         records.append(record)
         for entry in record["files"]:  # the licence texts stay in the embedded FMUs' documentation/
             licensed.setdefault(entry["path"], prefix + entry["license"])
@@ -474,6 +487,7 @@ def share_runtime(container):
         for path, data in kept.items():
             archive.writestr(path, data)
         archive.writestr(RECORD, json.dumps(merged_record, indent=2) + "\n")
+        archive.writestr(DIGESTS, _digests(files))
     partial.replace(container)
     return merged_record
 
