@@ -5,8 +5,9 @@ The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in `
     modelDescription.xml              pythonfmu's XML completed (model_description.py);
                                       FMI 3.0: written whole (model_description3.py)
     binaries/linux64/<Model>.so       the status layer (native/layers/status_layer.c, with what both
-                                      versions' layers share, native/layers/layer_common.c, and the
-                                      guard of pythonfmu's exit, native/runtime/exit_guard.c), which loads
+                                      versions' layers share, native/layers/layer_common.c, the
+                                      guard of pythonfmu's exit, native/runtime/exit_guard.c, and the
+                                      check of a packed runtime, native/runtime/manifest.c), which loads
     binaries/linux64/pythonfmu-export.so   pythonfmu's own export library
     binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows (a
                                       self-contained FMU has the build's platform only)
@@ -114,7 +115,8 @@ class Version:
     def native_sources(self):
         """The status layer's sources, compiled into one library per platform."""
         return (self.layer, LAYERS / "layer_common.c", LAYERS / "layer_common.h", RUNTIME / "python_runtime.c",
-                RUNTIME / "python_runtime.h", RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h")
+                RUNTIME / "python_runtime.h", RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h",
+                RUNTIME / "manifest.c", RUNTIME / "manifest.h", RUNTIME / "sha256.c", RUNTIME / "sha256.h")
 
     def export_library(self, platform):
         """The runtime's export library for a platform, from its wheel."""
