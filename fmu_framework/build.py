@@ -5,10 +5,12 @@ The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in `
     modelDescription.xml              pythonfmu's XML completed (model_description.py);
                                       FMI 3.0: written whole (model_description3.py)
     binaries/linux64/<Model>.so       the status layer (native/layers/status_layer.c, with what both
-                                      versions' layers share, native/layers/layer_common.c, and the
-                                      guard of pythonfmu's exit, native/runtime/exit_guard.c), which loads
+                                      versions' layers share, native/layers/layer_common.c, the
+                                      guard of pythonfmu's exit, native/runtime/exit_guard.c, and the
+                                      check of a packed runtime, native/runtime/manifest.c), which loads
     binaries/linux64/pythonfmu-export.so   pythonfmu's own export library
-    binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows
+    binaries/win64/<Model>.dll, binaries/win64/pythonfmu-export.dll   the same for Windows (a
+                                      self-contained FMU has the build's platform only)
                                       (FMI 3.0: binaries/x86_64-linux and x86_64-windows, the
                                       layer native/layers/status_layer3.c and pythonfmu3's library)
     resources/python-runtime.txt      the Python the build ran in, for a host that has none
@@ -23,6 +25,11 @@ The layout of an FMI 2.0 FMU built here (an FMI 3.0 one differs where noted in `
     resources/<unique>/...            the model's package, crane/, the runtime of
                                       fmu_framework/ with the version's slave (fmi2.py or
                                       fmi3.py) and pythonfmu's (pythonfmu3's) runtime modules
+    documentation/README.md           the model package's README
+    documentation/index.html          the same as a page (readme_html.py), the entry point both
+                                      standards name, with this FMU's own variable table
+    documentation/licenses/           license.txt, the project's licence and the list of the other
+                                      components, and each one's licence text (licenses.py)
 
 ``<unique>`` is the model identifier with a hash of everything packed, so two FMUs, or two
 builds of one FMU, never share a Python module name in one process (pythonfmu issue 228). The
@@ -51,7 +58,7 @@ import fmpy
 import pythonfmu
 import pythonfmu3
 
-from . import model_description, model_description3, packing, runtime_record
+from . import licenses, model_description, model_description3, packing, readme, readme_html, runtime_record
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
@@ -70,6 +77,9 @@ FRAMEWORK_RUNTIME = ("__init__.py", "units.py", "variables.py", "model.py")
 #: (advapi32: the registry, where python_runtime.c finds a Python on Windows)
 _LINUX = ("x86_64-linux-gnu.2.17", ".so", ["-fPIC", "-ldl", "-lpthread"])
 _WINDOWS = ("x86_64-windows-gnu", ".dll", ["-ladvapi32"])
+#: the flags of every compilation; -s strips the symbol tables and the debug information, which
+#: name the build machine's folders (the sources' and Zig's C library's paths)
+COMPILE_FLAGS = ("-shared", "-O2", "-s", "-Wall", "-Wextra", "-Werror")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,7 +115,8 @@ class Version:
         """The status layer's sources, compiled into one library per platform."""
         return (self.layer, LAYERS / "layer_common.c", LAYERS / "layer_common.h", RUNTIME / "python_runtime.c",
                 RUNTIME / "python_runtime.h", RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h",
-                RUNTIME / "process.c", RUNTIME / "process.h")
+                RUNTIME / "process.c", RUNTIME / "process.h", RUNTIME / "manifest.c", RUNTIME / "manifest.h",
+                RUNTIME / "sha256.c", RUNTIME / "sha256.h")
 
     def export_library(self, platform):
         """The runtime's export library for a platform, from its wheel."""
@@ -236,8 +247,8 @@ def compile_library(target, sources, destination, flags=()):
     the FMI headers and warnings as errors."""
     with tempfile.TemporaryDirectory(prefix="native_") as scratch:
         output = Path(scratch) / destination.name
-        command = [sys.executable, "-m", "ziglang", "cc", "-target", target, "-shared", "-O2", "-Wall",
-                   "-Wextra", "-Werror", f"-I{FMI_HEADERS}", "-o", str(output), *map(str, sources), *flags]
+        command = [sys.executable, "-m", "ziglang", "cc", "-target", target, *COMPILE_FLAGS, f"-I{FMI_HEADERS}",
+                   "-o", str(output), *map(str, sources), *flags]
         result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode != 0:
             raise BuildError(f"compiling {destination.name} for {target} failed:\n{' '.join(command)}\n"
@@ -255,7 +266,7 @@ def compile_status_layer(platform, destination, version=VERSIONS["2"]):
 def status_layer(platform, cache, version=VERSIONS["2"]):
     """The compiled status layer for a platform, compiled once per source version into ``cache``."""
     digest = hashlib.sha256(b"".join(path.read_bytes() for path in version.native_sources)
-                            + platform.encode()).hexdigest()[:16]
+                            + platform.encode() + " ".join(COMPILE_FLAGS).encode()).hexdigest()[:16]
     path = cache / f"{version.layer.stem}-{platform}-{digest}{version.platforms[platform][1]}"
     if not path.exists():
         compile_status_layer(platform, path, version)
@@ -276,9 +287,9 @@ def packed_starter(installation, platform, cache, version):
     """native/runtime/packed_python.c compiled against ``installation``'s headers, once per Python into
     ``cache``."""
     target, suffix, flags, *_ = version.platforms[platform]
-    path = cache / f"packed_python-{installation.runtime}-{platform}-{runtime_record.starter_digest(installation.include, platform)}{suffix}"
+    path = cache / f"packed_python-{installation.runtime}-{platform}-{runtime_record.starter_digest(installation.include, platform, COMPILE_FLAGS)}{suffix}"
     if not path.exists():
-        packing.starter(installation, path, lambda sources, out, extra: compile_library(
+        packing.starter(installation, runtime_record.STARTER_SOURCE, path, lambda sources, out, extra: compile_library(
             target, sources, out, [*extra, *(flag for flag in flags if flag.startswith("-f"))]))
     return path
 
@@ -296,7 +307,7 @@ def installed_starters(platform, cache, version):
         raise BuildError(str(error)) from None
     starters = {}
     for python, include in headers.items():
-        path = cache / f"python_start-{python}-{platform}-{runtime_record.starter_digest(include, platform)}{suffix}"
+        path = cache / f"python_start-{python}-{platform}-{runtime_record.starter_digest(include, platform, COMPILE_FLAGS)}{suffix}"
         if not path.exists():
             compile_library(target, [runtime_record.STARTER_SOURCE], path,
                             [f"-I{include}", *(flag for flag in flags if flag.startswith("-f"))])
@@ -321,19 +332,22 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
         The FMI version, "2" or "3" (a key of ``VERSIONS``).
     self_contained : bool
         Also pack the Python runtime this build runs in, for the build's platform (packing.py):
-        the FMU then needs no Python on the target machine.
+        the FMU then needs no Python on the target machine. It carries that platform's binaries
+        only, since another platform's would need an installed Python, and its modelDescription
+        declares needsExecutionTool="false" for every binary it has.
     """
     if fmi not in VERSIONS:
         raise BuildError(f"FMI version {fmi!r} is not built here; the versions are {', '.join(VERSIONS)}")
     version = VERSIONS[fmi]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    installation = None
+    installation, platforms = None, list(version.platforms)
     if self_contained:
         try:
             installation = packing.this_installation()
         except packing.PackingError as error:
             raise BuildError(f"{class_name}: {error}") from None
+        platforms = [build_platform(version)]
     model_class = getattr(importlib.import_module(model_module), class_name)
     sources = packed_sources(model_module, version)
     digest = hashlib.sha256()
@@ -356,7 +370,8 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
 
     contents = {"modelDescription.xml": xml}  # path in the FMU -> bytes, or the file to copy
     starters, guard = [], None
-    for platform, (_, suffix, *_) in version.platforms.items():
+    for platform in platforms:
+        suffix = version.platforms[platform][1]
         log(f"  {class_name}: status layer for {platform}")
         contents[f"binaries/{platform}/{class_name}{suffix}"] = status_layer(platform, out_dir / ".native", version)
         contents[f"binaries/{platform}/{INNER_LIBRARY}{suffix}"] = version.export_library(platform)
@@ -373,9 +388,21 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
     contents[f"resources/{unique}_entry.py"] = entry.encode()
     for path in sorted(sources):
         contents[f"resources/{unique}/{path}"] = sources[path].encode()
-    readme = PROJECT_ROOT / model_module.split(".")[0] / "README.md"
-    if readme.exists():
-        contents["documentation/README.md"] = readme
+    readme_file = PROJECT_ROOT / model_module.split(".")[0] / "README.md"
+    if not readme_file.is_file():
+        raise BuildError(f"{class_name}: {readme_file} is missing; an FMU's documentation/index.html is made from "
+                         "its model package's README.md")
+    contents["documentation/README.md"] = readme_file
+    # the entry point of the documentation in both standards, with this FMU's own variable table
+    contents["documentation/index.html"] = readme_html.document(
+        readme.for_fmu(readme_file.read_text(encoding="utf-8"), class_name, xml), class_name).encode()
+
+    try:
+        project_license = licenses.project_text(PROJECT_ROOT)
+        carried = licenses.carried(version.runtime.__name__, INNER_LIBRARY,
+                                   [version.platforms[platform][1] for platform in platforms])
+    except licenses.LicenseError as error:
+        raise BuildError(f"{class_name}: {error}") from None
 
     fmu_path = out_dir / f"{class_name}.fmu"
     partial = fmu_path.with_suffix(".fmu.part")
@@ -385,8 +412,12 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
         for name, content in contents.items():
             fmu.write(content, name) if isinstance(content, Path) else fmu.writestr(name, content)
         if installation is not None:
-            record += _pack_runtime(fmu, contents, record, class_name, fmi, out_dir, installation, Path(scratch), log)
+            lines, packed = _pack_runtime(fmu, contents, record, class_name, fmi, out_dir, installation, Path(scratch),
+                                          log)
+            record += lines
+            carried += packed
         fmu.writestr("resources/python-runtime.txt", record)
+        licenses.write(fmu, project_license, carried)
     partial.replace(fmu_path)  # never leave a half-written FMU under the final name
     log(f"  {class_name}: {fmu_path}")
     return fmu_path
@@ -395,7 +426,7 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
 def _pack_runtime(fmu, contents, record, class_name, fmi, out_dir, installation, scratch, log):
     """Pack the runtime of ``installation`` into ``fmu``, the modules found by running the FMU's
     ``contents`` (its python-runtime.txt so far: ``record``) extracted into ``scratch``; returns
-    the lines to add to python-runtime.txt."""
+    the lines to add to python-runtime.txt and the licences of what was packed."""
     version = VERSIONS[fmi]
     platform = build_platform(version)
     for name, content in contents.items():
@@ -410,7 +441,8 @@ def _pack_runtime(fmu, contents, record, class_name, fmi, out_dir, installation,
         imported, initialized = packing.probe(scratch, class_name, fmi, token, 0.005)
         starter = packed_starter(installation, platform, out_dir / ".native", version)
         log(f"  {class_name}: packing Python {installation.version[0]}.{installation.version[1]} for {platform}")
-        return "".join(f"{line}\n" for line in packing.pack(fmu, platform, installation, imported,
-                                                             scratch / "resources", starter, initialized))
+        lines, packed = packing.pack(fmu, platform, installation, imported, scratch / "resources", starter,
+                                     initialized)
+        return "".join(f"{line}\n" for line in lines), packed
     except packing.PackingError as error:
         raise BuildError(f"{class_name}: {error}") from None

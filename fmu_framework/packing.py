@@ -2,7 +2,9 @@
 
 ``python build_fmus.py --self-contained`` adds, for the platform the build runs on::
 
-    binaries/<platform>/libpython3.X.so.1.0     linux: the build's shared CPython, stripped
+    binaries/<platform>/libpython3.X.so.1.0     linux: the build's shared CPython, stripped (each
+                                                 packed ELF file also loses its RUNPATH, and
+                                                 libpython its compiled-in prefix: scrub.py)
     binaries/<platform>/python3X.dll, python3.dll   windows: the same, with vcruntime140*.dll
     binaries/<platform>/python3.X/python3X.zip  the standard-library modules the FMU imports,
                                                  as sources and unchecked-hash .pyc, stored
@@ -14,7 +16,11 @@
                                                  (native/runtime/packed_python.c, built against this
                                                  Python's headers)
     resources/packed-python.json                what was packed: the version, every file with
-                                                 its size and hash, the modules, the glibc floor
+                                                 its size, hash and licence, the modules, the
+                                                 glibc floor
+    resources/packed-python.sha256              every packed file's SHA-256 in sha256sum's format,
+                                                 which the status layer checks the runtime
+                                                 against (native/runtime/manifest.c)
 
 The modules are found by running the model's FMU through its own binary in a bare interpreter
 (probe.py), not from a list: whatever the interpreter, pythonfmu and the model import is packed,
@@ -43,6 +49,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
+from . import licenses, scrub
+
 #: the libraries every Linux system has (glibc's): never packed, their versions are the floor
 GLIBC_LIBRARIES = ("libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "librt.so.1", "libutil.so.1",
                    "ld-linux-x86-64.so.2", "ld-linux-aarch64.so.1", "libresolv.so.2")
@@ -55,6 +63,15 @@ WINDOWS_SYSTEM = re.compile(r"^(api-ms-win-.*|ext-ms-.*|kernel32|user32|advapi32
                             r"ucrtbase|msvcrt|setupapi|psapi|userenv|netapi32|mpr)\.dll$", re.IGNORECASE)
 #: what the packed interpreter's runtime folder is called: python3.X
 RECORD = "resources/packed-python.json"
+#: the packed files' SHA-256, "HEX  path" a line (sha256sum's format): simple to read in C
+DIGESTS = "resources/packed-python.sha256"
+#: what the build changes in the CPython files it packs, by platform, for CPython's licence
+#: (the PSF licence asks a work derived from Python for a summary of the changes)
+CHANGES = {"linux": "changed by the build: the library and the extension modules stripped of their symbol tables "
+                    "(GNU strip) and of their RUNPATH, the installation folder compiled into the library overwritten "
+                    "with slashes, the standard-library modules zipped with their compiled .pyc; nothing else",
+           "windows": "changed by the build: the standard-library modules zipped with their compiled .pyc; the DLLs "
+                      "as installed"}
 
 
 class PackingError(RuntimeError):
@@ -80,6 +97,9 @@ class Installation:
         The folder of its extension modules (lib-dynload, DLLs).
     include : Path or None
         The folder of Python.h, for the starter; None where the headers are not installed.
+    prefixes : tuple of str
+        The folders compiled into the interpreter's library as its installation (configure's
+        --prefix and --exec-prefix; linux), which the packed copy does not name (scrub.py).
     """
 
     platform: str
@@ -88,6 +108,7 @@ class Installation:
     stdlib: Path
     extensions: Path
     include: Path = None
+    prefixes: tuple = ()
 
     @property
     def runtime(self):
@@ -122,8 +143,9 @@ def this_installation():
     library = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
     if not library.is_file():
         raise PackingError(f"this Python's shared library {library} is missing")
+    prefixes = tuple(dict.fromkeys(sysconfig.get_config_var(name) for name in ("prefix", "exec_prefix")))
     return Installation("linux", version, (library,), Path(sysconfig.get_paths()["stdlib"]),
-                        Path(sysconfig.get_config_var("DESTSHARED")), include)
+                        Path(sysconfig.get_config_var("DESTSHARED")), include, prefixes)
 
 
 def windows_installation(prefix, version, include=None):
@@ -303,19 +325,21 @@ def _zipped_standard_library(selection):
     return buffer.getvalue()
 
 
-def starter(installation, destination, compile_c):
-    """Compile native/runtime/packed_python.c against ``installation``'s headers into ``destination``
-    with ``compile_c(sources, destination, flags)``."""
+def starter(installation, source, destination, compile_c):
+    """Compile ``source`` (native/runtime/packed_python.c) against ``installation``'s headers into
+    ``destination`` with ``compile_c(sources, destination, flags)``."""
     if installation.include is None:
         raise PackingError(f"the Python {installation.version[0]}.{installation.version[1]} headers (Python.h) are "
                            "not installed, and the starter of the packed interpreter is built against them (Debian: "
                            f"apt-get install python{installation.version[0]}.{installation.version[1]}-dev)")
-    compile_c([Path(__file__).with_name("native") / "runtime" / "packed_python.c"], destination, [f"-I{installation.include}"])
+    compile_c([source], destination, [f"-I{installation.include}"])
 
 
 def pack(fmu, platform, installation, imported, carried, starter_library, initialized):
     """Write the runtime into the open ``fmu`` (a ZipFile) for the FMI platform folder ``platform``
-    (linux64, x86_64-linux ...); returns the lines it adds to resources/python-runtime.txt.
+    (linux64, x86_64-linux ...); returns the lines it adds to resources/python-runtime.txt and
+    the licenses.License of each component packed (their texts are written by the caller, with
+    the entry point that lists them).
 
     ``imported`` and ``carried`` are as ``select`` takes them; ``starter_library`` is the compiled
     native/runtime/packed_python.c; ``initialized`` says whether the probe ran the FMU's steps."""
@@ -323,34 +347,51 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
     binaries = f"binaries/{platform}"
     runtime = f"{binaries}/{installation.runtime}"
     files = []
+    dependency_folder = "libs" if installation.platform == "linux" else installation.extension_folder
+    try:
+        python = licenses.cpython(installation, platform_module.python_version(), CHANGES[installation.platform])
+        # python.org's Windows LICENSE.txt carries the licences of the DLLs its installer puts in DLLs\
+        owners = [licenses.debian_library(source, f"{runtime}/{dependency_folder}/{name}")
+                  if installation.platform == "linux" else python for source, name in selection.dependencies]
+    except licenses.LicenseError as error:
+        raise PackingError(str(error)) from None
 
-    def add(arcname, data=None, source=None):
+    def add(arcname, license, data=None, source=None):
+        """Pack a file, recorded with its size, its hash and the path of its licence in the FMU."""
         data = data if data is not None else Path(source).read_bytes()
         fmu.writestr(arcname, data)
-        files.append({"path": arcname, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()})
+        files.append({"path": arcname, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(),
+                      "license": license})
 
     with tempfile.TemporaryDirectory(prefix="packed-") as scratch:
-        def stripped(source):
+        def stripped(source, prefixes=()):
+            """``source`` stripped, without its RUNPATH and the ``prefixes`` compiled into it (scrub.py)."""
             if installation.platform != "linux":
                 return Path(source)  # python.org's DLLs carry no symbols to strip
             target = Path(scratch) / Path(source).name
             _strip(source, target)
+            try:
+                scrub.without_runpath(target)
+                for prefix in prefixes:
+                    scrub.without_prefix(target, prefix)
+            except scrub.ScrubError as error:
+                raise PackingError(f"{source}: {error}") from None
             return target
 
         shipped = []  # the ELF files as packed, for the glibc floor
         for library in installation.libraries:
-            shipped.append(stripped(library))
-            add(f"{binaries}/{library.name}", source=shipped[-1])
-        add(f"{runtime}/{installation.zip_name}", data=_zipped_standard_library(selection))
+            shipped.append(stripped(library, installation.prefixes if library == installation.libraries[0] else ()))
+            add(f"{binaries}/{library.name}", python.path, source=shipped[-1])
+        add(f"{runtime}/{installation.zip_name}", python.path, data=_zipped_standard_library(selection))
         for source, name in selection.extensions:
             shipped.append(stripped(source))
-            add(f"{runtime}/{installation.extension_folder}/{name}", source=shipped[-1])
-        dependency_folder = "libs" if installation.platform == "linux" else installation.extension_folder
-        for source, name in selection.dependencies:
+            add(f"{runtime}/{installation.extension_folder}/{name}", python.path, source=shipped[-1])
+        for (source, name), owner in zip(selection.dependencies, owners):
             shipped.append(stripped(source))
-            add(f"{runtime}/{dependency_folder}/{name}", source=shipped[-1])
+            add(f"{runtime}/{dependency_folder}/{name}", owner.path, source=shipped[-1])
         shipped.append(Path(starter_library))
-        add(f"{runtime}/start{Path(starter_library).suffix}", source=starter_library)
+        # the starter is the project's own (native/runtime/packed_python.c): its MIT licence heads the entry point
+        add(f"{runtime}/start{Path(starter_library).suffix}", licenses.ENTRY, source=starter_library)
         floor = glibc_floor(shipped) if installation.platform == "linux" else None
 
     record = {
@@ -363,12 +404,19 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
         "probe": "instantiated, initialized, three steps, terminated, freed" if initialized else
                  "instantiated and freed (the model does not initialize without its peer)",
         "files": files,
+        "licenses": {entry.path: entry.component for entry in [python, *owners]},
     }
     fmu.writestr(RECORD, json.dumps(record, indent=2) + "\n")
+    fmu.writestr(DIGESTS, _digests(files))
     lines = [f"packed . {installation.version[0]}.{installation.version[1]}"]
     if installation.platform == "linux":
         lines += [f"preload {installation.runtime}/libs/{name}" for _, name in reversed(selection.dependencies)]
-    return lines
+    return lines, [python, *owners]
+
+
+def _digests(files):
+    """The text of resources/packed-python.sha256 for the record's ``files``: paths from the FMU's root."""
+    return "".join(f"{entry['sha256']}  {entry['path']}\n" for entry in files)
 
 
 def share_runtime(container):
@@ -386,12 +434,15 @@ def share_runtime(container):
     embedded = sorted({name.split("/")[1] for name in entries if re.fullmatch(r"resources/[^/]+/" + RECORD, name)})
     if not embedded:
         return None
-    kept, zips, records, texts, preloads = {}, {}, [], {}, []
+    kept, zips, records, texts, preloads, licensed = {}, {}, [], {}, [], {}
     runtime_line = re.compile(r"^(?:packed|preload) .*\n?", re.MULTILINE)
     for folder in embedded:
         prefix = f"resources/{folder}/"
         record = json.loads(entries.pop(prefix + RECORD))
+        entries.pop(prefix + DIGESTS, None)  # the container's own lists the shared runtime (older builds had none)
         records.append(record)
+        for entry in record["files"]:  # the licence texts stay in the embedded FMUs' documentation/
+            licensed.setdefault(entry["path"], prefix + entry["license"])
         for path in {entry["path"] for entry in record["files"]}:
             data = entries.pop(prefix + path)
             if path.endswith(".zip"):
@@ -413,9 +464,13 @@ def share_runtime(container):
             for name in sorted(members):
                 merged.writestr(name, members[name])
         kept[path] = buffer.getvalue()
-    files = [{"path": path, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    files = [{"path": path, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(), "license": licensed[path]}
              for path, data in sorted(kept.items())]
     merged_record = {**records[0], "bytes": sum(entry["bytes"] for entry in files),
+                     "licenses": {f"resources/{folder}/{license}": component
+                                  for folder, record in zip(embedded, records)
+                                  for license, component in record["licenses"].items()
+                                  if f"resources/{folder}/{license}" in licensed.values()},
                      "modules": sorted({name for record in records for name in record["modules"]}),
                      "probe": "; ".join(sorted({record["probe"] for record in records})),
                      "shared by": embedded, "files": files}
@@ -432,6 +487,7 @@ def share_runtime(container):
         for path, data in kept.items():
             archive.writestr(path, data)
         archive.writestr(RECORD, json.dumps(merged_record, indent=2) + "\n")
+        archive.writestr(DIGESTS, _digests(files))
     partial.replace(container)
     return merged_record
 

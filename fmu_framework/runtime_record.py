@@ -135,6 +135,7 @@ def remember_build_python():
     return path
 
 
-def starter_digest(include, platform):
-    """A short hash naming a starter compiled against ``include`` for ``platform``."""
-    return hashlib.sha256(STARTER_SOURCE.read_bytes() + str(include).encode() + platform.encode()).hexdigest()[:16]
+def starter_digest(include, platform, flags):
+    """A short hash naming a starter compiled against ``include`` for ``platform`` with ``flags``."""
+    return hashlib.sha256(STARTER_SOURCE.read_bytes() + str(include).encode() + platform.encode()
+                          + " ".join(flags).encode()).hexdigest()[:16]

@@ -49,6 +49,7 @@
 #endif
 #include "python_runtime.h"
 
+#include "manifest.h"
 #include "process.h"
 
 #include <stdarg.h>
@@ -373,6 +374,19 @@ static int packedFolder(const char *binaryFolder, const char *what, char *resolv
     return 0;
 }
 
+/* Checks the packed runtime in ``resolved`` (binaries/<platform> of the FMU that carries it)
+   against the SHA-256 its build recorded (manifest.c), before any of it is loaded; NULL, or why
+   it is refused (static). */
+static const char *packedModified(const char *resolved) {
+    static char problem[2 * PATH_BYTES];
+    char root[PATH_BYTES + 16], reason[2 * PATH_BYTES - 128];
+    snprintf(root, sizeof(root), "%s/../..", resolved);
+    if (!manifestCheck(root, reason, sizeof(reason))) return NULL;
+    snprintf(problem, sizeof(problem), "the Python packed in this FMU is not as its build packed it, so it is not "
+             "run: %s. Unpack the FMU again from its .fmu file, or build it anew", reason);
+    return problem;
+}
+
 /* Loads the libraries the packed extension modules need, in the recorded order; 0 (noted) if one fails. */
 static int preloadPacked(const char *resolved, const char *what) {
     char path[2 * PATH_BYTES];
@@ -388,11 +402,18 @@ static int preloadPacked(const char *resolved, const char *what) {
 
 /* Starts the Python packed in a self-contained FMU (packing.py lays it out): 1 when it is up, 0
    when it cannot be loaded (noted), -1 when it was loaded but did not start (the reason in
-   ``failure``: no other Python may be tried in this process then). */
+   ``failure``: no other Python may be tried in this process then), -2 when its files are not
+   the ones the build packed (the reason in ``failure``: none is loaded). */
 static int tryPacked(const char *binaryFolder, char *chosen, size_t size, char *failure, size_t failureSize) {
     const char *what = "the Python packed in this FMU";
     char resolved[PATH_BYTES], library[PATH_BYTES + 64], path[2 * PATH_BYTES], version[64];
-    if (!packedFolder(binaryFolder, what, resolved) || !preloadPacked(resolved, what)) return 0;
+    if (!packedFolder(binaryFolder, what, resolved)) return 0;
+    const char *modified = packedModified(resolved);
+    if (modified) {
+        snprintf(failure, failureSize, "%s", modified);
+        return -2;
+    }
+    if (!preloadPacked(resolved, what)) return 0;
     snprintf(library, sizeof(library), "%s/libpython3.%d.so.1.0", resolved, record.packedMinor);
     void *handle = dlopen(library, RTLD_NOW | RTLD_LOCAL); /* local until it is known to be the one */
     PythonApi api;
@@ -525,6 +546,8 @@ static const char *join(const Present *present, const char *binaryFolder, char *
                      tried);
             return reason;
         }
+        const char *modified = packedModified(resolved);
+        if (modified) return modified;
         snprintf(paths[nPaths++], sizeof(paths[0]), "%s/python3.%d/python3%d.zip", resolved, record.packedMinor,
                  record.packedMinor);
         snprintf(paths[nPaths++], sizeof(paths[0]), "%s/python3.%d/lib-dynload", resolved, record.packedMinor);
@@ -705,7 +728,7 @@ static const char *ensure(const char *binaryFolder, char *chosen, size_t size) {
         }
     }
     if (started > 0) return NULL;
-    if (started < 0) processFail(message);
+    if (started == -1) processFail(message); /* -2: refused before anything was loaded */
     return message;
 }
 #else
