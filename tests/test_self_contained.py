@@ -224,6 +224,27 @@ def test_a_broken_pythonpath_and_pythonhome_do_not_reach_the_packed_interpreter(
     assert {p for m in PAIR for p in Path(folders[m]).rglob("*")} == before  # nothing written, no __pycache__
 
 
+@pytest.mark.parametrize("damage", ["modified", "truncated"])
+def test_a_packed_file_changed_after_the_build_is_refused_by_name(contained, c_host, tmp_path, damage):
+    """The binary checks every packed file against the SHA-256 the build recorded before it loads
+    any: a changed byte or a cut file in the packed standard library is refused, named, and the
+    host goes on (the C host's "instantiation failed" status)."""
+    folders = {m: extract(contained["2"][m], unzipdir=tmp_path / m) for m in PAIR}
+    zipped = next((Path(folders["CranePlant"]) / "binaries" / "linux64").glob("python3.*/python3*.zip"))
+    data = bytearray(zipped.read_bytes())
+    if damage == "modified":
+        data[len(data) // 2] ^= 0x01
+    else:
+        del data[len(data) // 2:]
+    zipped.write_bytes(bytes(data))
+    done = subprocess.run(list(map(str, _loop_arguments(c_host, folders, "2"))), capture_output=True, text=True,
+                          env=c_host_environment(GANTRY_CRANE_FMUS_PYTHON=None))
+    assert done.returncode == 2, done.stderr[-3000:]
+    relative = zipped.relative_to(folders["CranePlant"]).as_posix()
+    assert "the Python packed in this FMU is not as its build packed it" in done.stderr, done.stderr[-3000:]
+    assert f"{relative} was modified after the build" in done.stderr, done.stderr[-3000:]
+
+
 def test_fmpy_runs_a_self_contained_fmu_in_its_own_interpreter_equal_to_the_plain_one(contained, fmus):
     log = []
     start = {"theta0": 0.1, "x_dot0": -0.2}

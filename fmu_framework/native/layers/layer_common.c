@@ -441,7 +441,7 @@ Snapshot *snapshotNew(int fmi, const char *token, const int integers[], const do
 }
 
 const char *snapshotProblem(const void *pointer, int fmi, const char *token) {
-    static char problem[256];
+    static _Thread_local char problem[256]; /* one a thread: instances may be called from several at once */
     const Snapshot *snapshot = (const Snapshot *)pointer;
     if (!snapshot) return "the FMU state is NULL";
     if (snapshot->magic != SNAPSHOT_MAGIC) return "this is no live FMU state of this project's FMUs (freed, or never one)";
@@ -507,7 +507,7 @@ void snapshotSerialize(const Snapshot *snapshot, unsigned char *bytes) {
 
 const char *snapshotDeserialize(const unsigned char *bytes, size_t size, int fmi, const char *token,
                                 Snapshot **snapshot) {
-    static char problem[512];
+    static _Thread_local char problem[512]; /* one a thread: instances may be called from several at once */
     if (size < 8 || memcmp(bytes, FORMAT_MAGIC, 8) != 0)
         return "these bytes are no serialized FMU state of this project's FMUs (they do not begin with "
                "\"" FORMAT_MAGIC "\")";
