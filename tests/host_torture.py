@@ -245,6 +245,10 @@ class Workshop:
         shared = self.scratch / "shared-packages"
         shared.mkdir(exist_ok=True)
         (shared / "ziglang").symlink_to(list(zig.submodule_search_locations)[0])
+        # and its metadata: the build reads Zig's version for the licence texts it carries
+        distribution = importlib.metadata.distribution("ziglang")
+        info = next(f.parts[0] for f in distribution.files if f.parts[0].endswith(".dist-info"))
+        (shared / info).symlink_to(distribution.locate_file(info))
         where = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
         site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", where], capture_output=True, text=True,
                                    check=True).stdout.strip())

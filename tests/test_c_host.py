@@ -223,3 +223,21 @@ def test_instantiate_and_free_100_times_in_a_c_host(fmus, vendor_fmu, c_host, us
     assert _growth_per_cycle(c_host, vendor_fmu, "VendorCrane", user_config) < 0.5
     for model in ("CranePlant", "CraneController"):
         assert _growth_per_cycle(c_host, fmus[model], model, user_config) < 8.0, model
+
+
+def test_an_exit_guard_that_cannot_be_armed_is_a_warning(loop, master_e1, fmus, tmp_path):
+    """The exit guard finds pythonfmu's finalizer where the build recorded it, for the library whose
+    code has the recorded hash; a record that does not match (another build of the library) arms
+    nothing, and every instantiation says so at fmi2Warning. The run itself is unchanged."""
+    folder = Path(extract(fmus["CranePlant"], unzipdir=tmp_path / "unguarded"))
+    record = folder / "resources" / "python-runtime.txt"
+    text = record.read_text()
+    line = next(line for line in text.splitlines() if line.startswith("exit-guard "))
+    _, digest, *rest = line.split()
+    wrong = f"{int(digest, 16) ^ 1:016x}"
+    record.write_text(text.replace(line, " ".join(["exit-guard", wrong, *rest])))
+    done = loop("--log", plant_dir=folder)
+    _assert_equals_master(_rows(done)[1], master_e1)
+    warnings = [line for line in done.stderr.splitlines() if "no exit guard for pythonfmu's library" in line]
+    assert len(warnings) == 1 and "status 1]" in warnings[0], done.stderr[-2000:]
+    assert f"is not the library the build recorded (its code's hash is {digest}, the record's {wrong})" in warnings[0]
