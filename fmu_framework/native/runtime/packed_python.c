@@ -21,7 +21,8 @@
  * the file-system and standard-stream encodings UTF-8 whatever the host's locale, so the packed
  * codecs are always the ones needed. An installed Python starts in the Python configuration, as
  * its own command would (its environment variables and site-packages count), with its home where
- * the layer found it. Neither installs signal handlers: the host keeps its own.
+ * the layer found it, in UTF-8 mode. Neither installs signal handlers nor sets the process's
+ * locale: the host keeps its own.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -78,6 +79,11 @@ EXPORT const char *gantryStartPython(Lookup *lookup, int isolated, const char *h
     } else {
         PyPreConfig_InitPythonConfig_(&preconfig);
         preconfig.parse_argv = 0;
+        /* the host's locale is the host's: Python would call setlocale(LC_CTYPE, "") and coerce
+           a C locale; UTF-8 mode gives it its encodings without touching the locale */
+        preconfig.configure_locale = 0;
+        preconfig.coerce_c_locale = 0;
+        preconfig.utf8_mode = 1;
     }
     PyStatus status = Py_PreInitialize_(&preconfig);
     if (PyStatus_Exception_(status)) return failed(status, "Py_PreInitialize", error, size);
