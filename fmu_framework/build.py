@@ -58,7 +58,7 @@ import fmpy
 import pythonfmu
 import pythonfmu3
 
-from . import licenses, model_description, model_description3, packing, readme, readme_html, runtime_record
+from . import licenses, model_description, model_description3, packing, readme, readme_html, runtime_record, zig
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
@@ -247,9 +247,9 @@ def compile_library(target, sources, destination, flags=()):
     the FMI headers and warnings as errors."""
     with tempfile.TemporaryDirectory(prefix="native_") as scratch:
         output = Path(scratch) / destination.name
-        command = [sys.executable, "-m", "ziglang", "cc", "-target", target, *COMPILE_FLAGS, f"-I{FMI_HEADERS}",
+        command = [*zig.COMMAND, "-target", target, *COMPILE_FLAGS, f"-I{FMI_HEADERS}",
                    "-o", str(output), *map(str, sources), *flags]
-        result = subprocess.run(command, capture_output=True, text=True)
+        result = subprocess.run(command, capture_output=True, text=True, env=zig.environment())
         if result.returncode != 0:
             raise BuildError(f"compiling {destination.name} for {target} failed:\n{' '.join(command)}\n"
                              f"{result.stdout}{result.stderr}")

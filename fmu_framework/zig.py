@@ -1,0 +1,50 @@
+"""Zig's C compiler (the ``ziglang`` package), as every compile of the project calls it.
+
+Why a module: Zig caches what it compiles (the C libraries of each target: glibc's stubs,
+mingw-w64's start-up code and libraries, compiler-rt) under a key that includes the path of its
+own ``lib`` folder. A new virtual environment puts that folder at a new path, so each one
+compiled mingw-w64 for the Windows target anew: 2 min 40 s of one core, measured here, before
+the first FMU of a fresh clone could be built. The compiler is run with ``ZIG_LIB_DIR`` at a copy
+of that folder kept in the user's cache once per Zig version, so every environment of the same
+Zig finds the same cache entries.
+"""
+import importlib.metadata
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import filelock
+import platformdirs
+
+import ziglang
+
+#: the command that runs Zig's C compiler
+COMMAND = (sys.executable, "-m", "ziglang", "cc")
+
+
+def stable_lib_folder():
+    """The copy of this Zig's lib folder in the user's cache, made on first use (one copy per Zig
+    version and user, written whole under a lock, then renamed into place); the package's own
+    folder where the cache cannot be written."""
+    own = Path(ziglang.__file__).resolve().parent / "lib"
+    folder = Path(platformdirs.user_cache_dir("gantry-crane-fmus", appauthor=False)) / "zig" / importlib.metadata.version("ziglang") / "lib"
+    if folder.is_dir():
+        return folder
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        with filelock.FileLock(str(folder.parent / ".copying.lock")):
+            if not folder.is_dir():
+                scratch = Path(tempfile.mkdtemp(prefix=".lib-", dir=folder.parent))
+                shutil.copytree(own, scratch / "lib", symlinks=True)
+                (scratch / "lib").rename(folder)
+                scratch.rmdir()
+    except OSError:
+        return own
+    return folder
+
+
+def environment():
+    """The environment to run the compiler in: this process's, with ZIG_LIB_DIR set."""
+    return {**os.environ, "ZIG_LIB_DIR": str(stable_lib_folder())}
