@@ -22,8 +22,6 @@ import tempfile
 from ctypes import Structure, byref, c_double, c_int32, c_int64, c_void_p
 from pathlib import Path
 
-from fmu_framework import zig
-
 from .exchange import DISCARD
 from .transformations import Affine
 
@@ -90,8 +88,8 @@ def library():
 def _compile(path):
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f"{path.name}.{os.getpid()}.part")
-    subprocess.run([*zig.COMMAND, *FLAGS, "-o", str(partial), str(SOURCE)], check=True, capture_output=True,
-                   env=zig.environment())
+    subprocess.run([sys.executable, "-m", "ziglang", "cc", *FLAGS, "-o", str(partial), str(SOURCE)], check=True,
+                   capture_output=True)
     os.replace(partial, path)  # two processes may compile at once: either copy is the same
 
 
