@@ -221,6 +221,8 @@ typedef int ContainsFn(void *, void *);
 typedef void DecRefFn(void *);
 typedef const char *AsUtf8Fn(void *);
 typedef void ErrClearFn(void);
+typedef void *GetAttributeFn(void *, const char *);
+typedef int IsTrueFn(void *);
 
 static int exists(const char *path) {
     struct stat info;
@@ -532,7 +534,10 @@ static const char *join(const Present *present, const char *binaryFolder, char *
     DecRefFn *decRef = (DecRefFn *)dlsym(present->handle, "Py_DecRef");
     AsUtf8Fn *asUtf8 = (AsUtf8Fn *)dlsym(present->handle, "PyUnicode_AsUTF8");
     ErrClearFn *clear = (ErrClearFn *)dlsym(present->handle, "PyErr_Clear");
-    if (!ensure || !release || !getObject || !decode || !append || !contains || !decRef || !asUtf8 || !clear) {
+    GetAttributeFn *getAttribute = (GetAttributeFn *)dlsym(present->handle, "PyObject_GetAttrString");
+    IsTrueFn *isTrue = (IsTrueFn *)dlsym(present->handle, "PyObject_IsTrue");
+    if (!ensure || !release || !getObject || !decode || !append || !contains || !decRef || !asUtf8 || !clear ||
+        !getAttribute || !isTrue) {
         snprintf(reason, sizeof(reason), "the Python in the process (%s, %s) lacks a function of the C API this "
                  "FMU needs", version, present->where);
         return reason;
@@ -551,11 +556,20 @@ static const char *join(const Present *present, const char *binaryFolder, char *
         snprintf(paths[nPaths++], sizeof(paths[0]), "%s/python3.%d/python3%d.zip", resolved, record.packedMinor,
                  record.packedMinor);
         snprintf(paths[nPaths++], sizeof(paths[0]), "%s/python3.%d/lib-dynload", resolved, record.packedMinor);
-    } else if (standardLibrary(minor, paths)) {
-        nPaths = 2; /* appended: only what the running interpreter lacks is taken from it */
     }
     const char *problem = NULL;
     int gil = ensure();
+    if (!record.packed[0]) {
+        /* an isolated interpreter (a self-contained FMU's) holds only the modules its own model
+           imports: a plain FMU appends a standard library of that version, from which only what
+           the interpreter lacks is taken; another interpreter is left as its host made it */
+        void *flags = getObject("flags"); /* borrowed */
+        void *isolated = flags ? getAttribute(flags, "isolated") : NULL;
+        int yes = isolated ? isTrue(isolated) : 0;
+        if (isolated) decRef(isolated);
+        if (!isolated) clear();
+        if (yes > 0 && standardLibrary(minor, paths)) nPaths = 2;
+    }
     void *abiflags = getObject("abiflags"); /* borrowed */
     const char *flags = abiflags ? asUtf8(abiflags) : "";
     if (!flags) {
