@@ -368,17 +368,13 @@ static int uriPath(const char *uri, char *path, size_t size) {
     return 1;
 }
 
-/* Whether the file ``folder``/``name`` can be read; else its reason into ``out``. */
-static int readable(const char *folder, const char *name, char *out, size_t size) {
+/* The model file ``folder``/``name`` opened for reading, or NULL and why into ``out``. */
+static FILE *openModelFile(const char *folder, const char *name, char *out, size_t size) {
     char path[MAX_PATH_BYTES];
     snprintf(path, sizeof(path), "%s%s%s", folder, folder[0] && folder[strlen(folder) - 1] == '/' ? "" : "/", name);
     FILE *file = fopen(path, "rb");
-    if (file) {
-        fclose(file);
-        return 1;
-    }
-    snprintf(out, size, "the model file %s cannot be read: %s", path, strerror(errno));
-    return 0;
+    if (!file) snprintf(out, size, "the model file %s cannot be read: %s", path, strerror(errno));
+    return file;
 }
 
 const char *instanceProblem(const char *instanceName, const char *resources, int uri, char *out, size_t size) {
@@ -394,19 +390,20 @@ const char *instanceProblem(const char *instanceName, const char *resources, int
         return out;
     }
     if (!uri) snprintf(folder, sizeof(folder), "%s", resources);
-    if (!readable(folder, "slavemodule.txt", out, size)) return out;
-    char path[MAX_PATH_BYTES + 32];
-    snprintf(path, sizeof(path), "%s/slavemodule.txt", folder);
-    FILE *file = fopen(path, "r");
-    if (!file || !fgets(module, sizeof(module), file)) module[0] = '\0';
-    if (file) fclose(file);
+    FILE *file = openModelFile(folder, "slavemodule.txt", out, size);
+    if (!file) return out;
+    if (!fgets(module, sizeof(module), file)) module[0] = '\0';
+    fclose(file);
     module[strcspn(module, "\r\n")] = '\0';
     if (!module[0]) {
-        snprintf(out, size, "%s names no module", path);
+        snprintf(out, size, "slavemodule.txt in %s names no module", folder);
         return out;
     }
-    snprintf(path, sizeof(path), "%s.py", module);
-    return readable(folder, path, out, size) ? NULL : out;
+    char name[sizeof(module) + 4];
+    snprintf(name, sizeof(name), "%s.py", module);
+    if (!(file = openModelFile(folder, name, out, size))) return out;
+    fclose(file);
+    return NULL;
 }
 
 char *copyString(const char *text) {
