@@ -14,6 +14,7 @@ calls exit() on failure. So a plain FMU runs on the versions whose headers the b
 (``starter_headers``): its own, always, and the other versions of ``RUNTIME_PYTHONS`` installed
 beside it or in the system's include folder.
 """
+import functools
 import hashlib
 import sys
 import sysconfig
@@ -67,6 +68,7 @@ def starter_headers():
     return dict(sorted(found.items(), key=lambda item: int(item[0].split(".")[1])))
 
 
+@functools.lru_cache(maxsize=None)  # one export library for every FMU of a build: read it once
 def exit_guard_line(library, fmi):
     """The record's ``exit-guard`` line for pythonfmu's (pythonfmu3's) Linux export ``library``:
     the FNV-1a 64 hash of its executable segment, the address of finalizePythonInterpreter and
