@@ -1,5 +1,5 @@
-"""``crane-cosim animate``: one or more runs as a GIF (matplotlib's Pillow writer) or an MP4
-(ffmpeg), in real time by default.
+"""``crane-cosim animate``: one or more runs as a GIF (Pillow) or an MP4 (ffmpeg, fed raw RGBA
+frames on its standard input), in real time by default.
 
 A frame every 1/fps s of the animation shows the rows at speed/fps s of run time apart; each lane
 shows its last row at or before that time (the rows are decimated, not interpolated), so a GIF
@@ -7,10 +7,11 @@ has duration * fps / speed + 1 frames.
 """
 import math
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
-from matplotlib.animation import FFMpegWriter, PillowWriter
+from PIL import Image
 
 from ..system import ConfigurationError
 from .scene import Scene
@@ -62,20 +63,60 @@ def write(runs, out, fps=20, speed=1.0, width=6.4, dpi=100, progress=None):
     check(out, fps, speed)
     out = Path(out)
     scene = Scene(runs, width=width, dpi=dpi)
-    times = frame_times(scene.duration(), fps, speed)
     start = min(r.time[0] for r in runs)
-    writer = PillowWriter(fps=fps) if out.suffix.lower() == ".gif" else FFMpegWriter(fps=fps)
+    times = [start + t for t in frame_times(scene.duration(), fps, speed)]
     partial = out.with_name(f"{out.stem}.part{out.suffix}")
     out.parent.mkdir(parents=True, exist_ok=True)
+    save = _gif if out.suffix.lower() == ".gif" else _mp4
     try:
-        with writer.saving(scene.figure, str(partial), dpi):
-            for number, t in enumerate(times, start=1):
-                scene.show(start + t)
-                writer.grab_frame()
-                if progress is not None:
-                    progress(number, len(times))
+        save(_counted(scene.frames(times), len(times), progress), partial, fps)
     except BaseException:
         partial.unlink(missing_ok=True)
         raise
     partial.replace(out)
     return len(times)
+
+
+def _counted(frames, total, progress):
+    for number, frame in enumerate(frames, start=1):
+        yield frame
+        if progress is not None:
+            progress(number, total)
+
+
+def _gif(frames, path, fps):
+    """An endlessly looping GIF, every frame in one palette: the 256 colours a median cut finds in
+    up to 8 evenly spaced frames (the scene's colours are few: its own and their antialiased
+    blends), so each frame is a lookup, not a quantization of its own."""
+    images = [Image.fromarray(frame[:, :, :3].copy()) for frame in frames]
+    sample = images[::max(1, len(images) // 8)]
+    width, height = images[0].size
+    mosaic = Image.new("RGB", (width, height * len(sample)))
+    for k, image in enumerate(sample):
+        mosaic.paste(image, (0, k * height))
+    palette = mosaic.quantize(256)
+    indexed = [image.quantize(palette=palette, dither=Image.Dither.NONE) for image in images]
+    indexed[0].save(path, format="GIF", save_all=True, append_images=indexed[1:], duration=int(1000 / fps), loop=0)
+
+
+def _mp4(frames, path, fps):
+    """H.264 in yuv420p, which every player takes (its sides padded to even pixels)."""
+    process = None
+    try:
+        for frame in frames:
+            if process is None:
+                height, width = frame.shape[:2]
+                process = subprocess.Popen(
+                    [shutil.which("ffmpeg"), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba",
+                     "-s", f"{width}x{height}", "-r", str(fps), "-i", "-", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+                     "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-f", "mp4", str(path)],
+                    stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+            process.stdin.write(frame.tobytes())
+        process.stdin.close()
+        error = process.stderr.read().decode(errors="replace").strip()
+        if process.wait() != 0:
+            raise ConfigurationError([f"{path}: ffmpeg failed (exit status {process.returncode}): {error}"])
+    finally:
+        if process is not None and process.poll() is None:
+            process.kill()
+            process.wait()

@@ -7,6 +7,7 @@ Data coordinates are metres with equal aspect, so the drawn geometry is the cran
 import math
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
@@ -45,6 +46,10 @@ class Lane:
         self.readout = axes.text(0.995, 0.03, "", transform=axes.transAxes, ha="right", va="bottom",
                                  family="monospace", fontsize=8)
         self.fit()
+
+    def moving(self):
+        """The artists ``draw`` moves; the rest of the lane is the same in every frame."""
+        return (self.target, self.target_marker, self.trail, self.rope, self.cart, self.load, self.readout)
 
     def fit(self):
         """Limits that hold the run's whole travel and its target (grown while a run is followed)."""
@@ -101,3 +106,22 @@ class Scene:
         for lane in self.lanes:
             index = max(0, int(np.searchsorted(lane.run.time, t + 1e-9, side="right")) - 1)
             lane.draw(index)
+
+    def frames(self, times):
+        """RGBA pixels (a (height, width, 4) uint8 array, valid until the next frame) of the scene
+        at each of ``times`` [s]. The still parts (axes, ticks, rail, titles) are drawn and laid
+        out once and only the moving artists are redrawn over them: an animation costs what
+        its moving parts cost, not a full figure per frame."""
+        canvas = FigureCanvasAgg(self.figure)
+        moving = [artist for lane in self.lanes for artist in lane.moving()]
+        for artist in moving:
+            artist.set_animated(True)
+        canvas.draw()
+        self.figure.set_layout_engine("none")  # laid out above, once: the limits never change
+        still = canvas.copy_from_bbox(self.figure.bbox)
+        for t in times:
+            canvas.restore_region(still)
+            self.show(t)
+            for artist in moving:
+                self.figure.draw_artist(artist)
+            yield np.asarray(canvas.buffer_rgba())
