@@ -103,7 +103,7 @@ def test_a_dask_local_cluster_of_two_workers_computes_what_local_workers_do(pool
 
 def test_a_bad_dask_address_is_a_clear_error():
     with pytest.raises(ConfigurationError, match="no Dask scheduler answers"):
-        Pool(1, dask="tcp://127.0.0.1:9")
+        Pool(1, dask="tcp://127.0.0.1:9", connect_timeout=1.0)
 
 
 def test_a_worker_that_dies_stops_the_study_keeping_the_finished_runs(tmp_path):

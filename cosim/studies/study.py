@@ -135,9 +135,11 @@ class Pool:
     dask : str
         None (local processes), "local" (start a LocalCluster) or the address of an existing
         Dask scheduler ("tcp://host:8786").
+    connect_timeout : float
+        [s] to wait for the scheduler at a ``dask`` address to answer.
     """
 
-    def __init__(self, workers=None, dask=None):
+    def __init__(self, workers=None, dask=None, connect_timeout=10.0):
         self.workers = (os.cpu_count() or 1) if workers is None else workers
         if self.workers < 1:
             raise ConfigurationError([f"--workers {workers}: expected at least 1"])
@@ -154,7 +156,7 @@ class Pool:
                 self._client = Client(self._cluster)
             else:
                 try:
-                    self._client = Client(dask, timeout=10)
+                    self._client = Client(dask, timeout=connect_timeout)
                 except OSError as error:
                     raise ConfigurationError([f"--dask {dask}: no Dask scheduler answers there ({error})"]) from None
         else:
