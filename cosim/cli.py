@@ -7,7 +7,7 @@ from pathlib import Path
 import build_fmus
 from fmu_framework import cache
 
-from . import scenario
+from . import limits, scenario
 from .commands.common import RESULTS, apply_overrides, checked, load_system, progress, warn
 from .commands.fmus import command_fmus, version
 from .commands.studies import command_identify, command_montecarlo, command_sweep, command_tune
@@ -15,6 +15,7 @@ from .engine.master import ALGORITHMS
 from .paper import project_fmus, runner
 from .studies.study import StudyStopped
 from .system import ConfigurationError
+from .text import EscapingStream, shown
 
 def command_list(args):
     for name in scenario.names():
@@ -167,6 +168,9 @@ def main(argv=None):
     parser.add_argument("--fmu-cache", type=Path, metavar="DIR",
                         help=f"the folder the project's FMUs are built into on first use (default: {cache.VARIABLE}, "
                              f"else {cache.folder()})")
+    parser.add_argument("--limit", action="append", default=[], metavar="NAME=VALUE",
+                        help="raise a limit on what a file may make the command do, for a file you trust "
+                             f"(docs/security.md; the limits: {', '.join(limits.DEFAULTS)})")
     commands = parser.add_subparsers(dest="command", required=True)
     commands.add_parser("list", help="the paper's scenarios").set_defaults(handler=command_list)
     run = commands.add_parser("run", help="run a scenario or an SSP system")
@@ -291,9 +295,13 @@ def main(argv=None):
     if args.fmu_cache is not None:  # in the environment, so that worker processes build there too
         os.environ[cache.VARIABLE] = str(args.fmu_cache.expanduser().resolve())
     try:
+        limits.raise_to(args.limit)  # in the environment, so that worker processes keep them too
         return args.handler(args)
     except ConfigurationError as error:
-        print(f"crane-cosim: cannot run:\n{error}" if len(error.problems) > 1 else f"crane-cosim: {error}", file=sys.stderr)
+        # each problem one line: what a file put in it (a name, a key) cannot break or recolour it
+        problems = [shown(problem) for problem in error.problems]
+        print("crane-cosim: cannot run:\n" + "\n".join(f"  - {p}" for p in problems) if len(problems) > 1
+              else f"crane-cosim: {problems[0]}", file=sys.stderr)
         return 2
     except runner.RunFailed as failure:
         print(f"crane-cosim: {failure}", file=sys.stderr)
@@ -318,7 +326,11 @@ def entry():
     pythonfmu's library aborted now and then ("corrupted double-linked list"); the cause, the
     library's state released twice at exit, is mended by the status layer's exit guard
     (fmu_framework/native/runtime/exit_guard.c), so the command exits as any Python program does.
+
+    Its output goes through ``EscapingStream``: whatever a file's text reaches (a log line of an
+    FMU, a table of names), no control character of it reaches the terminal.
     """
+    sys.stdout, sys.stderr = EscapingStream(sys.stdout), EscapingStream(sys.stderr)
     sys.exit(main())
 
 

@@ -48,12 +48,11 @@ def value(name):
 
 def raise_to(assignments):
     """Set limits for this process and the workers it starts: ``assignments`` are "NAME=VALUE"
-    texts (``--limit``), checked before any is set."""
-    given = {}
+    texts (``--limit``), over those of CRANE_COSIM_LIMITS; all are checked before any is set."""
+    merged = parse(os.environ.get(VARIABLE, ""))  # checked here, before a run, even with no --limit
     for text in assignments:
-        given.update(parse(text, "--limit"))
-    if given:
-        merged = {**parse(os.environ.get(VARIABLE, "")), **given}
+        merged.update(parse(text, "--limit"))
+    if merged:
         os.environ[VARIABLE] = ",".join(f"{name}={number}" for name, number in merged.items())
 
 

@@ -36,6 +36,9 @@ class EscapingStream(io.TextIOBase):
         self.stream.write(shown_lines(text))
         return len(text)
 
+    def writable(self):
+        return True
+
     def flush(self):
         self.stream.flush()
 

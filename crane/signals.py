@@ -1,5 +1,8 @@
-"""Time signals of the paper's scenarios that no FMU produces, as plain functions of time."""
+"""Time signals of the paper's scenarios that no FMU produces, as plain functions of time: the
+project's signal library, which any scenario or system file may call (``__all__``)."""
 import math
+
+__all__ = ["trajectory_44", "swing_disturbance"]
 
 
 def trajectory_44(t, x_final=2.0, rate=8.33):

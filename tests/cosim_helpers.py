@@ -2,6 +2,7 @@
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -18,6 +19,20 @@ def cosim(*args, cwd=None, env=None):
     CompletedProcess."""
     return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd,
                           env={**os.environ, **(env or {})})
+
+
+def signal_package(folder, functions, importable=()):
+    """The environment of a command in which an installed package registers ``functions``
+    ("module:name") as signal functions, as a user's package does in its pyproject.toml
+    ([project.entry-points."gantry_crane_fmus.signals"]): its dist-info in ``folder``, which goes
+    on PYTHONPATH with the folders ``importable`` (where the modules are)."""
+    from cosim.engine.signals import ENTRY_POINTS
+    info = Path(folder) / "test_signals-1.0.dist-info"
+    info.mkdir(parents=True, exist_ok=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: test-signals\nVersion: 1.0\n")
+    entries = "".join(f"{value.replace(':', '_')} = {value}\n" for value in functions)
+    (info / "entry_points.txt").write_text(f"[{ENTRY_POINTS}]\n{entries}")
+    return {"PYTHONPATH": os.pathsep.join(map(str, (folder, *importable)))}
 
 
 def results(path):

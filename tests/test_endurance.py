@@ -42,7 +42,7 @@ from fmpy import read_model_description
 
 import fmi_instance
 from cosim import scenario
-from cosim.engine import scratch
+from cosim.engine import scratch, signals
 from cosim.engine.master import Master
 from cosim.engine.recording import CsvRecorder
 from cosim.system import Signal
@@ -325,6 +325,9 @@ def square_wave(t, low=LOW, high=HIGH, half_period=MOVE):
     """Desired cart position [m]: ``high`` over the first half period, ``low`` over the next, and so
     on (the 1e-9 keeps t = k h at a switching time on the new side)."""
     return high if math.floor(t / half_period + 1e-9) % 2 == 0 else low
+
+
+signals.register(square_wave)
 
 
 def hour_system(fmus, stop_time=HOUR):

@@ -8,6 +8,7 @@ import csv
 import json
 import math
 import re
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -16,16 +17,18 @@ import pytest
 from fmpy import simulate_fmu
 
 from conftest import VENDOR
-from cosim.engine import recording
+from cosim.engine import recording, signals
 from cosim.paper import runner
 from cosim import scenario
 from cosim.paper.runner import RunFailed
 from cosim.system import ConfigurationError
-from cosim_helpers import cosim
+from cosim_helpers import cosim, signal_package
 
 H = 0.005
-#: the scenarios' function signals are in this module: a command imports it from tests/
-HERE_IMPORTABLE = {"PYTHONPATH": str(Path(__file__).parent)}
+#: the scenarios' function signals are in this module, registered as an installed package would
+#: for the commands (imported from tests/) and by ``signals.register`` for this process
+HERE_IMPORTABLE = signal_package(tempfile.mkdtemp(prefix="test-signals-"),
+                                 ["test_types:boolean_wave", "test_types:choice_cycle"], [Path(__file__).parent])
 CHOICES = 3
 
 
@@ -38,6 +41,10 @@ def boolean_wave(t):
 def choice_cycle(t):
     """1, 2, 3, 1, ... changing every 0.1 s (an Enumeration's values)."""
     return int((t + 1e-9) // 0.1) % CHOICES + 1
+
+
+signals.register(boolean_wave, "test_types:boolean_wave")
+signals.register(choice_cycle, "test_types:choice_cycle")
 
 
 def _ramp(t):

@@ -6,13 +6,22 @@ Enumeration inputs, true or false for Boolean inputs, a text for String inputs.
 """
 import bisect
 import csv
+import functools
 import importlib
 import math
+from importlib import metadata
 from pathlib import Path
 
+from .. import limits
 from ..system import ConfigurationError
+from ..text import shown
 
 KINDS = ("constant", "csv", "function")
+#: the project's signal library: its functions are callable from any file
+LIBRARY = "crane.signals"
+#: the entry-point group in which an installed package registers its signal functions
+ENTRY_POINTS = "gantry_crane_fmus.signals"
+_REGISTERED = {}  # "module:name": function, registered by code in this process (``register``)
 #: the value type of a signal, by the FMI type of the inputs it drives
 FAMILY = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"}
 _EXPECTED = {"Real": "a number", "Integer": "an integer", "Boolean": "true or false", "String": "a text"}
@@ -62,6 +71,24 @@ def _parse(text, family):
     return text
 
 
+def _rows(where, path):
+    """The rows of a CSV signal as dicts, within the limits csv-rows and csv-columns (counted
+    while reading: a file too large is refused before it fills the memory)."""
+    rows = []
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            limits.check("csv-columns", len(reader.fieldnames or ()), f"{where}: {path}")
+            most = limits.value("csv-rows")
+            for row in reader:
+                rows.append(row)
+                if len(rows) > most:
+                    limits.check("csv-rows", len(rows), f"{where}: {path}")
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise ConfigurationError([f"{where}: {path}: not a CSV file of UTF-8 text: {shown(error)}"]) from None
+    return rows
+
+
 def _csv_signal(where, spec, base_dir, family):
     path = Path(base_dir) / spec.get("file", "")
     column = spec.get("column")
@@ -73,11 +100,11 @@ def _csv_signal(where, spec, base_dir, family):
                                   "use interpolation = 'hold' (the default for them)"])
     if not path.is_file():
         raise ConfigurationError([f"{where}: CSV file {path} does not exist"])
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = _rows(where, path)
     if not rows or "time" not in rows[0] or column not in rows[0]:
         found = ", ".join(rows[0]) if rows else "no rows"
-        raise ConfigurationError([f"{where}: {path} needs columns 'time' and {column!r}; it has {found}"])
+        raise ConfigurationError([f"{where}: {path} needs columns 'time' and {shown(repr(column))}; it has "
+                                  f"{shown(found)}"])
     try:
         times = [float(r["time"]) for r in rows]
     except ValueError as error:
@@ -103,21 +130,57 @@ def _csv_signal(where, spec, base_dir, family):
     return value_at
 
 
+def register(function, name=None):
+    """Let files call ``function`` as a signal: under ``name`` ("module:name", default the
+    function's own). For code that builds systems in Python; an installed package registers
+    its functions in the entry-point group ENTRY_POINTS instead."""
+    _REGISTERED[name or f"{function.__module__}:{function.__qualname__}"] = function
+    return function
+
+
+@functools.lru_cache(maxsize=None)
+def _installed():
+    """{"module:name": entry point} of the functions installed packages register."""
+    return {entry.value.replace(" ", ""): entry for entry in metadata.entry_points(group=ENTRY_POINTS)}
+
+
+def function(name, where):
+    """The signal function ``name`` ("module:name") names, when it is one a file may call: of
+    the project's library, registered in this process, or registered by an installed package.
+    A file names code, it never chooses what to import: anything else is refused."""
+    module_name, _, attribute = str(name).partition(":")
+    if module_name == LIBRARY and attribute in importlib.import_module(LIBRARY).__all__:
+        return getattr(importlib.import_module(LIBRARY), attribute)
+    if name in _REGISTERED:
+        return _REGISTERED[name]
+    if name in _installed():
+        try:
+            return _installed()[name].load()
+        except Exception as error:  # an installed package's import: report whatever it raises
+            raise ConfigurationError([f"{where}: {name!r}, registered in {ENTRY_POINTS}, cannot be loaded: "
+                                      f"{shown(error)}"]) from None
+    library = importlib.import_module(LIBRARY)
+    raise ConfigurationError([f"{where}: function {shown(repr(name))} is not a signal function a file may call: "
+                              f"those are the project's ({', '.join(f'{LIBRARY}:{n}' for n in library.__all__)}) "
+                              f"and those an installed package registers in the entry-point group {ENTRY_POINTS} "
+                              "(docs/security.md, \"Signal functions\")"])
+
+
 def _function_signal(where, spec, family):
     name = spec.get("function", "")
-    module_name, _, attribute = name.partition(":")
+    call = function(name, where)
+    arguments = spec.get("arguments", {})
+    if not isinstance(arguments, dict) or not all(isinstance(key, str) for key in arguments):
+        raise ConfigurationError([f"{where}: arguments = {shown(repr(arguments))[:200]}: expected a table of "
+                                  "the function's keyword arguments"])
+    arguments = dict(arguments)
     try:
-        function = getattr(importlib.import_module(module_name), attribute)
-    except (ImportError, AttributeError, ValueError):
-        raise ConfigurationError([f"{where}: cannot import function {name!r} (expected 'module:name')"]) from None
-    arguments = dict(spec.get("arguments", {}))
-    try:
-        first = function(0.0, **arguments)
-    except Exception as error:  # a user's function: report whatever it raises
-        raise ConfigurationError([f"{where}: {name}(0, **{arguments}) failed: {error}"]) from None
+        first = call(0.0, **arguments)
+    except Exception as error:  # a registered function: report whatever it raises
+        raise ConfigurationError([f"{where}: {name}(0, **{shown(arguments)}) failed: {shown(error)}"]) from None
     if typed(first, family) is None:
-        raise ConfigurationError([f"{where}: {name}(0) = {first!r}, but it drives {family} inputs, which take "
-                                  f"{_EXPECTED[family]}"])
+        raise ConfigurationError([f"{where}: {name}(0) = {shown(repr(first))}, but it drives {family} inputs, which "
+                                  f"take {_EXPECTED[family]}"])
     if family == "Real":
-        return lambda t: float(function(t, **arguments))
-    return lambda t: function(t, **arguments)
+        return lambda t: float(call(t, **arguments))
+    return lambda t: call(t, **arguments)
