@@ -583,9 +583,6 @@ class Case:
     name: str
     prepare: object        # Workshop -> Plan
     runs: int = RUNS
-    # one thread, one order of events: each run does what the first did, so a few runs show it
-    # (threads racing need many to meet their bad interleavings)
-    sequential: bool = False
 
 
 def _instantiate(workshop, fmus, *options, check=None, env=None):
@@ -825,26 +822,26 @@ CASES = [
     Case(f"step-threads-{STEPS_LONG}", _step),
     Case("cycles-threads", _cycles),
     Case("order-sc-plant-then-sc-testbed", _order(("self-contained", "CranePlant"), ("self-contained", "CraneTestbed"),
-                                                  step=0), sequential=True),
+                                                  step=0)),
     Case("order-sc-testbed-then-sc-plant", _order(("self-contained", "CraneTestbed"), ("self-contained", "CranePlant"),
-                                                  step=1), sequential=True),
+                                                  step=1)),
     Case("order-sc-plant-then-plain-testbed", _order(("self-contained", "CranePlant"), ("plain", "CraneTestbed"),
-                                                     step=0), sequential=True),
+                                                     step=0)),
     Case("order-plain-testbed-then-sc-plant", _order(("plain", "CraneTestbed"), ("self-contained", "CranePlant"),
-                                                     step=1), sequential=True),
-    Case("order-ours-then-other-python", _other_python, sequential=True),
-    *(Case(f"name-{key}", _names(key), sequential=True) for key in TRICKY),
-    *(Case(f"string-{key}", _strings(key), sequential=True) for key in TRICKY if key != "hash-pair"),
-    Case("env-pythonpath-broken-encodings", _broken_pythonpath, sequential=True),
-    Case("env-pythonhome-broken", _broken_pythonhome, sequential=True),
-    Case("env-named-python-missing", _named_python_missing, sequential=True),
-    Case("env-resources-unreadable", _unreadable("resources"), sequential=True),
-    Case("env-model-files-unreadable", _unreadable("model-files"), sequential=True),
-    Case("late-calls-after-dlclose", _late_unload, sequential=True),
-    Case("late-calls-after-py-finalize", _late_embed, sequential=True),
-    Case("stripped-export-library", _stripped, sequential=True),
+                                                     step=1)),
+    Case("order-ours-then-other-python", _other_python),
+    *(Case(f"name-{key}", _names(key)) for key in TRICKY),
+    *(Case(f"string-{key}", _strings(key)) for key in TRICKY if key != "hash-pair"),
+    Case("env-pythonpath-broken-encodings", _broken_pythonpath),
+    Case("env-pythonhome-broken", _broken_pythonhome),
+    Case("env-named-python-missing", _named_python_missing),
+    Case("env-resources-unreadable", _unreadable("resources")),
+    Case("env-model-files-unreadable", _unreadable("model-files")),
+    Case("late-calls-after-dlclose", _late_unload),
+    Case("late-calls-after-py-finalize", _late_embed),
+    Case("stripped-export-library", _stripped),
     # valgrind runs a host 20 to 50 times slower: a few runs, beside the 50 without it above
-    Case("stripped-export-library-valgrind", _stripped_valgrind, runs=2, sequential=True),
+    Case("stripped-export-library-valgrind", _stripped_valgrind, runs=2),
 ]
 BY_NAME = {case.name: case for case in CASES}
 

@@ -1,7 +1,6 @@
 """Issue 36, "An FMU never takes its host down": the torture matrix of tests/host_torture.py,
-each case run in fresh processes of the C host tests/c_importer/torture.c (two at a time: a
-case of threads 50 times, to meet its bad interleavings; a case of one thread, whose every run
-does what the first did, 5 times; the valgrind case twice), with no crash (signal), no exit with an unexpected status, no
+each case run in fresh processes of the C host tests/c_importer/torture.c (50 times, two at a
+time; the valgrind case twice), with no crash (signal), no exit with an unexpected status, no
 hang and each case ending as it specifies:
 
 - two and four FMUs instantiated at once from threads (plain, self-contained, both mixed, FMI
@@ -27,9 +26,7 @@ the machine cannot run them. Building what the matrix needs (four kinds of FMUs,
 other Python) is done once for the module."""
 import pytest
 
-from host_torture import CASES, RUNS, BuildFailed, Unavailable, Workshop, run_case
-
-SEQUENTIAL_RUNS = 5
+from host_torture import CASES, BuildFailed, Unavailable, Workshop, run_case
 
 
 @pytest.fixture(scope="module")
@@ -42,8 +39,7 @@ def workshop(tmp_path_factory):
 @pytest.mark.parametrize("case", CASES, ids=[case.name for case in CASES])
 def test_the_host_survives(case, workshop):
     try:
-        runs = SEQUENTIAL_RUNS if case.sequential else RUNS
-        tally = run_case(case, workshop, runs, stop_after=3)  # a failing case need not run them all
+        tally = run_case(case, workshop, stop_after=3)  # a failing case need not run 50 times
     except Unavailable as reason:
         pytest.skip(str(reason))
     except BuildFailed as failure:
