@@ -1,13 +1,18 @@
 """Figures of runs: position, swing in degrees and actuator force over time."""
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+
+def subplots(nrows=1, ncols=1, figsize=None, **kwargs):
+    """(figure, axes) as ``pyplot.subplots`` gives them, on a Figure of its own, written with
+    ``savefig``: no pyplot (no global state to close), and matplotlib imported only when a
+    figure is drawn, so a command that draws none starts without it (0.7 s of CPU)."""
+    from matplotlib.figure import Figure
+    figure = Figure(figsize=figsize)
+    return figure, figure.subplots(nrows, ncols, **kwargs)
 
 
 def _axes(title):
-    figure, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
+    figure, axes = subplots(3, 1, sharex=True, figsize=(8, 7))
     axes[0].set_title(title)
     axes[0].set_ylabel("x [m]")
     axes[1].set_ylabel("theta [deg]")
@@ -31,7 +36,6 @@ def overlay(runs, roles, title, path):
     axes[0].legend(loc="lower right", fontsize="small")
     figure.tight_layout()
     figure.savefig(path, dpi=110)
-    plt.close(figure)
 
 
 def run_plot(results, roles, system, path, types=None):
@@ -41,7 +45,7 @@ def run_plot(results, roles, system, path, types=None):
         overlay([(system.name, results)], roles, system.description or system.name, path)
         return
     names = [n for n in results if n != "time" and results[n].dtype.kind == "f" and (types or {}).get(n, "Real") == "Real"]
-    figure, axis = plt.subplots(figsize=(8, 4))
+    figure, axis = subplots(figsize=(8, 4))
     for name in names:
         axis.plot(results["time"], results[name], label=name)
     axis.set_xlabel("t [s]")
@@ -49,4 +53,3 @@ def run_plot(results, roles, system, path, types=None):
     axis.legend(fontsize="small")
     figure.tight_layout()
     figure.savefig(path, dpi=110)
-    plt.close(figure)

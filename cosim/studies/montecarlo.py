@@ -9,19 +9,15 @@ known exactly (the paper's experiment set 2, with the whole range instead of one
 import json
 import math
 
-import matplotlib
+import numpy as np
+from fmpy import read_model_description
+from scipy.stats import qmc
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from fmpy import read_model_description  # noqa: E402
-from scipy.stats import qmc  # noqa: E402
-
-from .. import scenario  # noqa: E402
-from ..paper import project_fmus
-from ..system import ConfigurationError  # noqa: E402
-from .study import Run, Study  # noqa: E402
-from .sweep import SHOWN  # noqa: E402
+from .. import scenario
+from ..paper import plots, project_fmus
+from ..system import ConfigurationError
+from .study import Run, Study
+from .sweep import SHOWN
 
 SUMMARISED = ("theta_max_deg", "theta_res_deg", "x_f_error", "settling_time", "energy", "F_a_max")
 
@@ -125,7 +121,7 @@ def summary(by_controller, swing_bound):
 
 
 def plot(by_controller, path, title, samples):
-    figure, axes = plt.subplots(2, 2, figsize=(10, 7.5))
+    figure, axes = plots.subplots(2, 2, figsize=(10, 7.5))
     figure.suptitle(f"{title}: Monte Carlo, {samples} Latin-hypercube samples of the plant, same for every controller")
     for axis, (metric, label) in zip(axes.flat, SHOWN.items()):
         for controller, records in by_controller.items():
@@ -140,6 +136,5 @@ def plot(by_controller, path, title, samples):
             axis.legend()
     figure.tight_layout()
     figure.savefig(path, dpi=100)
-    plt.close(figure)
     return path
 

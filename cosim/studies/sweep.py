@@ -3,14 +3,11 @@ runs.csv, and curves (one parameter) or heat maps (two) of the metrics as sweep.
 import itertools
 import math
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ..system import ConfigurationError  # noqa: E402
-from .study import Run, Study  # noqa: E402
+from ..paper import plots
+from ..system import ConfigurationError
+from .study import Run, Study
 
 #: the metrics the figures show, with their axis labels
 SHOWN = {"theta_max_deg": "max |theta| [deg]", "theta_res_deg": "residual swing [deg]",
@@ -53,7 +50,7 @@ def plot(names, grids, found, path, title):
     """Curves for one swept parameter, heat maps for two; no figure for more."""
     if len(names) > 2:
         return None
-    figure, axes = plt.subplots(2, 2, figsize=(10, 7.5))
+    figure, axes = plots.subplots(2, 2, figsize=(10, 7.5))
     figure.suptitle(f"{title}: sweep of {' and '.join(names)} (blank or missing: failed or never settled)")
     for axis, (metric, label) in zip(axes.flat, SHOWN.items()):
         values = np.array([np.nan if r[metric] is None else r[metric] for _, r in found], dtype=float)
@@ -70,5 +67,4 @@ def plot(names, grids, found, path, title):
             axis.set_ylabel(names[0])
     figure.tight_layout()
     figure.savefig(path, dpi=100)
-    plt.close(figure)
     return path

@@ -12,17 +12,14 @@ import json
 import math
 import re
 
-import matplotlib
+import numpy as np
+from scipy.optimize import minimize
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from scipy.optimize import minimize  # noqa: E402
-
-from .. import scenario  # noqa: E402
-from ..system import ConfigurationError  # noqa: E402
-from .montecarlo import nominal  # noqa: E402
-from .study import METRICS, Run, Study, evaluate_with_trajectory  # noqa: E402
+from .. import scenario
+from ..paper import plots
+from ..system import ConfigurationError
+from .montecarlo import nominal
+from .study import METRICS, Run, Study, evaluate_with_trajectory
 
 OBJECTIVE = "settling_time"
 RANGE = math.log(10.0)  # the search stays within a factor of 10 of the start values
@@ -112,7 +109,7 @@ def _trajectory(item):
 
 
 def plot(scenarios, responses, path, result):
-    figure, axes = plt.subplots(2, len(scenarios), figsize=(4.5 * len(scenarios), 6.5), squeeze=False, sharex="col")
+    figure, axes = plots.subplots(2, len(scenarios), figsize=(4.5 * len(scenarios), 6.5), squeeze=False, sharex="col")
     gains = lambda values: ", ".join(f"{k.split('.')[-1]} = {v:.4g}" for k, v in values.items())  # noqa: E731
     figure.suptitle(f"paper: {gains(result['paper'])}    tuned: {gains(result['tuned'])}")
     for column, name in enumerate(scenarios):
@@ -134,5 +131,4 @@ def plot(scenarios, responses, path, result):
             axis.legend()
     figure.tight_layout()
     figure.savefig(path, dpi=100)
-    plt.close(figure)
     return path
