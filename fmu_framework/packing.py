@@ -33,6 +33,7 @@ install's layout (python3X.dll, Lib/, DLLs/*.pyd) takes the same path as a Linux
 build's own platform is packed, since the packed files must be the ones the build ran.
 """
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -266,19 +267,26 @@ def _imports(installation, path):
 
 def glibc_floor(paths):
     """The newest GLIBC_x.y symbol version any of the ELF files ``paths`` needs, as "x.y"."""
+    newest = max((_newest_glibc(hashlib.sha256(data).digest(), data)
+                  for data in (Path(path).read_bytes() for path in paths)), default=(0, 0))
+    return f"{newest[0]}.{newest[1]}"
+
+
+@functools.lru_cache(maxsize=None)
+def _newest_glibc(digest, data=b""):
+    """(x, y) of the newest GLIBC_x.y the ELF file of bytes ``data`` needs; once per process and
+    content (``digest``, its SHA-256): every FMU of a build packs the same libraries."""
     from elftools.elf.elffile import ELFFile
     from elftools.elf.gnuversions import GNUVerNeedSection
     newest = (0, 0)
-    for path in paths:
-        with open(path, "rb") as stream:
-            for section in ELFFile(stream).iter_sections():
-                if isinstance(section, GNUVerNeedSection):
-                    for _, auxiliaries in section.iter_versions():
-                        for auxiliary in auxiliaries:
-                            match = re.fullmatch(r"GLIBC_(\d+)\.(\d+)(?:\.\d+)?", auxiliary.name)
-                            if match:
-                                newest = max(newest, (int(match[1]), int(match[2])))
-    return f"{newest[0]}.{newest[1]}"
+    for section in ELFFile(io.BytesIO(data)).iter_sections():
+        if isinstance(section, GNUVerNeedSection):
+            for _, auxiliaries in section.iter_versions():
+                for auxiliary in auxiliaries:
+                    match = re.fullmatch(r"GLIBC_(\d+)\.(\d+)(?:\.\d+)?", auxiliary.name)
+                    if match:
+                        newest = max(newest, (int(match[1]), int(match[2])))
+    return newest
 
 
 def probe(folder, model, fmi, token, step):
@@ -308,21 +316,48 @@ def _strip(source, destination):
         raise PackingError(f"strip {source} failed: {done.stderr.strip()}")
 
 
+@functools.lru_cache(maxsize=None)
+def _stripped(source, version, prefixes):
+    """The bytes of the ELF file ``source`` stripped, without its RUNPATH and the ``prefixes``
+    compiled into it (scrub.py); once per process and ``version`` of the file (its mtime and
+    size): every FMU of a build packs the same libraries, and stripping and scrubbing them cost
+    3.7 s an FMU."""
+    with tempfile.TemporaryDirectory(prefix="stripped-") as scratch:
+        target = Path(scratch) / Path(source).name
+        _strip(source, target)
+        try:
+            scrub.without_runpath(target)
+            for prefix in prefixes:
+                scrub.without_prefix(target, prefix)
+        except scrub.ScrubError as error:
+            raise PackingError(f"{source}: {error}") from None
+        return target.read_bytes()
+
+
 def _zipped_standard_library(selection):
     """The bytes of python3X.zip: each module's source and its unchecked-hash .pyc (so that the
     interpreter neither compiles nor checks them at every start), uncompressed (zipimport then
     needs no zlib; the FMU's own compression packs it)."""
     buffer = io.BytesIO()
-    with tempfile.TemporaryDirectory(prefix="packed-pyc-") as scratch, \
-            zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED) as archive:
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED) as archive:
         for name, source in selection.modules:
             archive.write(source, name)
             if name.endswith(".py"):
-                compiled = Path(scratch) / "module.pyc"
-                py_compile.compile(str(source), str(compiled), dfile=name, doraise=True,
-                                   invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
-                archive.write(compiled, name[:-3] + ".pyc")
+                entry = zipfile.ZipInfo.from_file(source, name[:-3] + ".pyc")  # dated as its source
+                status = Path(source).stat()
+                archive.writestr(entry, _compiled(str(source), name, (status.st_mtime_ns, status.st_size)))
     return buffer.getvalue()
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(source, name, version):
+    """The unchecked-hash .pyc of the module ``source`` (known in tracebacks as ``name``), once
+    per process and ``version`` of the file (its mtime and size)."""
+    with tempfile.TemporaryDirectory(prefix="packed-pyc-") as scratch:
+        compiled = Path(scratch) / "module.pyc"
+        py_compile.compile(source, str(compiled), dfile=name, doraise=True,
+                           invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
+        return compiled.read_bytes()
 
 
 def starter(installation, source, destination, compile_c):
@@ -369,13 +404,8 @@ def pack(fmu, platform, installation, imported, carried, starter_library, initia
             if installation.platform != "linux":
                 return Path(source)  # python.org's DLLs carry no symbols to strip
             target = Path(scratch) / Path(source).name
-            _strip(source, target)
-            try:
-                scrub.without_runpath(target)
-                for prefix in prefixes:
-                    scrub.without_prefix(target, prefix)
-            except scrub.ScrubError as error:
-                raise PackingError(f"{source}: {error}") from None
+            status = Path(source).stat()
+            target.write_bytes(_stripped(str(source), (status.st_mtime_ns, status.st_size), tuple(prefixes)))
             return target
 
         shipped = []  # the ELF files as packed, for the glibc floor
