@@ -1,21 +1,24 @@
 """Loading a component's FMU, and what the master knows of each of its variables.
 
 ``load`` reads an FMU's modelDescription (refusing an archive that would write outside its
-folder, a DTD, a model that is not FMI 2.0 co-simulation) and returns a ``Unit``: its ports
+folder, whose members overlap or exceed the archive limits, a DTD in an archive or a folder, a
+model that is not FMI 2.0 or 3.0 co-simulation) and returns a ``Unit``: its ports
 under our names, each with the conversion between our SI value and the FMU's (a map file's
 factor and offset and the FMU's declared unit), and whether its outputs depend directly on its
 inputs. ``check_value`` says why a value cannot be a variable's start value, by its type.
 """
 import difflib
 import math
+import os
 import zipfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import fmpy
 from fmpy import read_model_description
 
 from ..system import ConfigurationError, parse_xml
-from . import scratch
+from . import archive
 from .transformations import BASE, SIUnit
 
 #: the FMI 2.0 types a port can have
@@ -88,20 +91,10 @@ def load(component, lenient=False):
     ``Unit.warnings``, as other tools do (the variables are read as declared).
     """
     where = f"component {component.name!r}: {component.source}"
-    member = xml = None
-    names = []
-    try:
-        with zipfile.ZipFile(component.source) as archive:
-            names = archive.namelist()
-            member = scratch.climbing_member(names)
-            xml = archive.read("modelDescription.xml")
-    except (zipfile.BadZipFile, OSError, KeyError):
-        pass  # read_model_description says what is wrong with it
-    if member is not None:
-        raise ConfigurationError([f"{where}: member {member!r} would be written outside the extraction folder; "
-                                  "the archive is refused"])
-    if xml is not None:
-        parse_xml(xml, f"{where}: modelDescription.xml")  # fmpy's lxml would honour a DTD
+    xml, names = checked_xml(component.source, where)
+    if os.path.isdir(component.source):  # fmpy reads one, but the master runs and records archives
+        raise ConfigurationError([f"{where}: a folder; the master runs FMU archives (.fmu): zip the folder's "
+                                  "content into one"])
     warnings = []
     try:
         description = read_model_description(component.source)
@@ -170,6 +163,40 @@ def load(component, lenient=False):
         unit.depends[ours_of[output.variable.name]] = depends
     unit.problems = problems
     return unit
+
+
+def checked_xml(source, where):
+    """(the bytes of modelDescription.xml or None, the FMU's member names) of the FMU at ``source``,
+    an archive or a folder (unzipped), ``where`` naming it in messages. The archive is checked
+    (``cosim.engine.archive.check``: its limits, members that climb out or overlap) and the document
+    parsed by the hardened parser (``cosim.system.parse_xml``), before fmpy reads it: fmpy's lxml
+    would honour a DTD. None where there is nothing to read (fmpy then says what is wrong)."""
+    xml, names = None, []
+    if os.path.isdir(source):
+        if (Path(source) / "modelDescription.xml").is_file():
+            xml = (Path(source) / "modelDescription.xml").read_bytes()
+    else:
+        try:
+            with zipfile.ZipFile(source) as opened:
+                names = opened.namelist()
+                archive.check(opened, where)
+                if "modelDescription.xml" in names:
+                    xml = archive.read_member(opened, "modelDescription.xml", where)
+        except ConfigurationError:  # a ValueError, as some of archive.DAMAGED are
+            raise
+        except archive.DAMAGED:
+            pass  # read_model_description says what is wrong with it
+    if xml is not None:
+        parse_xml(xml, f"{where}: modelDescription.xml")
+    return xml, names
+
+
+def read_description(source, where=None, validate=True):
+    """fmpy's model description of the FMU at ``source`` (an archive or a folder), read only after
+    ``checked_xml`` passed it; raises ConfigurationError for what that refuses, and fmpy's
+    exceptions for the rest."""
+    checked_xml(source, where or str(source))
+    return read_model_description(source, validate=validate)
 
 
 def fmi_unit(definition, name):

@@ -12,9 +12,8 @@ import atexit
 import os
 import shutil
 import tempfile
-from pathlib import PurePosixPath
 
-from fmpy import extract
+from . import archive
 
 _FOLDERS = []
 _FMUS = {}  # (real path, size, modification time) -> folder
@@ -28,22 +27,13 @@ def folder(prefix):
 
 
 def fmu_folder(path):
-    """The folder the FMU archive at ``path`` is extracted to, once per version of the file."""
+    """The folder the FMU archive at ``path`` is extracted to, once per version of the file
+    (refused as ``archive.extract`` refuses it)."""
     stat = os.stat(path)
     key = (os.path.realpath(path), stat.st_size, stat.st_mtime_ns)
     if key not in _FMUS:
-        _FMUS[key] = extract(path, folder("fmu_"))
+        _FMUS[key] = archive.extract(path, folder("fmu_"), "FMU")
     return str(_FMUS[key])
-
-
-def climbing_member(names):
-    """The first archive member name that would be written outside the extraction folder
-    (absolute, with "..", a drive or a backslash), or None."""
-    for member in names:
-        pure = PurePosixPath(member)
-        if pure.is_absolute() or ".." in pure.parts or ":" in member or "\\" in member:
-            return member
-    return None
 
 
 def remove_all():

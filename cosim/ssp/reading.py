@@ -13,16 +13,15 @@ graphical elements) have no effect on a simulation and are accepted as such.
 """
 import json
 import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fmpy import read_model_description
 
-from ..engine import scratch
-from ..engine.loading import fmi_unit, unit_of
+from ..engine import archive, scratch
+from ..engine.loading import fmi_unit, read_description, unit_of
 from ..engine.transformations import Hop, SIUnit
 from ..system import Component, ConfigurationError, Connection, Signal, System
+from ..text import shown as shown_text
 from . import carried
 from . import parameters as bindings
 from .document import SSC, SSD, VERSIONS, Problems, Where, parse, q, schema_violations, shown
@@ -70,23 +69,15 @@ _SSP2_ONLY = {*(q(SSC, t) for t in _SSP2_TYPES), q(SSC, "Clock"), q(SSD, "Clock"
 
 
 def _extract(path):
-    """Extract an .ssp archive to a folder removed at exit; refuses members that climb out."""
+    """Extract an .ssp archive to a folder removed at exit (refused as ``archive.extract`` refuses it)."""
     try:
-        with zipfile.ZipFile(path) as archive:
-            member = scratch.climbing_member(archive.namelist())
-            if member is not None:
-                raise ConfigurationError([f"{path}: member {member!r} would be written outside the extraction folder"])
-            if "" in archive.namelist():  # zipfile's extraction fails on it with an IndexError
-                raise ConfigurationError([f"{path}: not a readable SSP archive: a member has an empty name"])
-            if "SystemStructure.ssd" not in archive.namelist():
-                raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
-            folder = scratch.folder("ssp_")
-            archive.extractall(folder)
-    # what a damaged or unusual archive raises: bad CRCs and headers, deflate errors, encryption,
-    # truncation, undecodable names, members that clash with folders or are too long
-    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, RuntimeError, NotImplementedError,
-            UnicodeDecodeError) as error:
-        raise ConfigurationError([f"{path}: not a readable SSP archive: {error}"]) from None
+        with zipfile.ZipFile(path) as opened:
+            names = opened.namelist()
+    except archive.DAMAGED as error:
+        raise ConfigurationError([f"{path}: not a readable SSP archive: {shown_text(error)}"]) from None
+    if "SystemStructure.ssd" not in names:
+        raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
+    folder = archive.extract(path, scratch.folder("ssp_"), "SSP archive")
     if not (Path(folder) / "SystemStructure.ssd").is_file():
         raise ConfigurationError([f"{path}: SystemStructure.ssd in the archive is not a file"])
     return Path(folder) / "SystemStructure.ssd"
@@ -424,7 +415,7 @@ class _Reader:
         """The FMU's variables and units, where its model description can be read (else the master
         reports why it cannot)."""
         try:
-            description = read_model_description(component.source, validate=False)
+            description = read_description(component.source, validate=False)
         except Exception:  # the master says what is wrong with the FMU
             return
         definitions = {u.name: u for u in description.unitDefinitions}
