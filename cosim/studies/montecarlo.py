@@ -14,10 +14,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from fmpy import read_model_description  # noqa: E402
 from scipy.stats import qmc  # noqa: E402
 
 from .. import scenario  # noqa: E402
+from ..engine.loading import read_description  # noqa: E402
 from ..paper import project_fmus
 from ..system import ConfigurationError  # noqa: E402
 from .study import Run, Study  # noqa: E402
@@ -49,7 +49,7 @@ def nominal(scenario_name, name):
         raise ConfigurationError([f"{name}: {scenario_name} has no component {component!r}"])
     value = system.components[component].parameters.get(variable)
     if value is None:
-        found = {v.name: v for v in read_model_description(system.components[component].source).modelVariables}
+        found = {v.name: v for v in read_description(system.components[component].source).modelVariables}
         if variable not in found or found[variable].type != "Real" or found[variable].causality != "parameter":
             raise ConfigurationError([f"{name}: {system.components[component].source} has no Real parameter {variable!r}"])
         value = float(found[variable].start)

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy import read_model_description
 
 from .. import scenario
+from ..engine.loading import read_description
 from ..engine.master import Master, StepFailure
 from ..paper import metrics, project_fmus
 from ..paper.runner import sha256, versions
@@ -72,7 +72,7 @@ def check_parameters(scenario_name, names):
                             f"its components are {', '.join(system.components)}")
             continue
         source = system.components[component].source
-        settable = [v.name for v in read_model_description(source).modelVariables
+        settable = [v.name for v in read_description(source).modelVariables
                     if v.causality in ("parameter", "input")]
         if variable not in settable:
             close = difflib.get_close_matches(variable, settable, n=5, cutoff=0.0)

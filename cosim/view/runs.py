@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy import read_model_description
 
+from ..engine.loading import read_description
 from ..paper.metrics import ROLES
 from ..system import ConfigurationError
 
@@ -89,7 +89,7 @@ def _length(folder, made, roles, length):
     value = spec.get("parameters", {}).get("l")
     if value is None and spec.get("fmu"):
         try:
-            variables = {v.name: v for v in read_model_description(spec["fmu"], validate=False).modelVariables}
+            variables = {v.name: v for v in read_description(spec["fmu"], validate=False).modelVariables}
             value = float(variables["l"].start) if "l" in variables and variables["l"].start is not None else None
         except Exception:  # the FMU is gone or unreadable: say what to give instead
             value = None
