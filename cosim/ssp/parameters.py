@@ -6,7 +6,7 @@ component or system that holds it. ``Value.ours`` turns a value into the start v
 takes for a variable (a Real in SI where the FMU declares a unit).
 """
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath, PureWindowsPath
 
 from ..engine.transformations import Linear, Mapping
 from .document import SSC, SSD, SSM, SSV, VERSIONS, Where, parse, q, schema_violations
@@ -286,16 +286,31 @@ def _transformed(value, found, suppress, where, element, problems):
     return Value(value.type, dict(found.entries).get(value.value, value.value))
 
 
+def inside(folder, source):
+    """(the path, None) of the file ``source`` (relative, "file:" allowed) names in ``folder``, the
+    archive's or the loose SSD's; (None, why not) for a URL, an absolute path or one that leads out
+    of ``folder``, symbolic links resolved: a file from someone else reads only what it brings."""
+    if not isinstance(source, str):
+        return None, f"{source!r} is not a path"
+    if "://" in source and not source.startswith("file:"):
+        return None, "only relative paths inside the SSP (or beside the SSD) are implemented, not URLs"
+    name = source.removeprefix("file:")
+    if PurePosixPath(name).is_absolute() or PureWindowsPath(name).is_absolute() or PureWindowsPath(name).drive:
+        return None, "is an absolute path; a file of an SSP is named relative to the SSD, inside the SSP (or beside the SSD)"
+    folder = Path(folder).resolve()
+    path = (folder / name).resolve()
+    if not path.is_relative_to(folder):
+        return None, "climbs out of the folder of the SSD (symbolic links followed); a file of an SSP is inside the SSP (or beside the SSD)"
+    return path, None
+
+
 def opener(folder):
     """open_file(source) for files beside the SSD: (bytes, its name) or (None, why not)."""
-    folder = Path(folder).resolve()
 
     def open_file(source):
-        if "://" in source and not source.startswith("file:"):
-            return None, "only relative paths inside the SSP (or beside the SSD) are implemented, not URLs"
-        path = (folder / source.removeprefix("file:")).resolve()
-        if not path.is_relative_to(folder):
-            return None, "climbs out of the folder of the SSD"
+        path, why = inside(folder, source)
+        if path is None:
+            return None, why
         if not path.is_file():
             return None, f"no such file {path}"
         return path.read_bytes(), str(path)

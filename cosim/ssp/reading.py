@@ -83,8 +83,10 @@ def _extract(path):
     return Path(folder) / "SystemStructure.ssd"
 
 
-def _settings(text, where, element, problems):
-    """The annotation's JSON object, its signals checked; {} (and a problem) if it is malformed."""
+def _settings(text, where, element, problems, folder):
+    """The annotation's JSON object, its signals checked; {} (and a problem) if it is malformed.
+    A CSV signal's file is one the SSP brings, in ``folder`` (the archive's, or the loose SSD's):
+    its path is made absolute there, and any other is refused before it is read."""
     try:
         extra = json.loads(text or "{}")
     except RecursionError:
@@ -122,6 +124,14 @@ def _settings(text, where, element, problems):
                            f"{spec.get('function')!r}; a system file may only call functions of "
                            f"{TRUSTED_FUNCTIONS.rstrip(':')} (scenario files may call any)")
             del signals[name]
+        elif spec.get("kind") == "csv":
+            path, why = bindings.inside(folder, spec.get("file"))
+            if path is None:
+                problems.error(where, element, f"the {ANNOTATION} annotation: signal {name!r}: its CSV file "
+                               f"'{shown_text(spec.get('file'))}' {why}")
+                del signals[name]
+            else:
+                spec["file"] = str(path)  # absolute: relative, it would be looked for beside the .ssp
     return extra
 
 
@@ -208,7 +218,8 @@ class _Reader:
                 self.problems.error(self.where, annotation, "expected ssc:Annotation")
             elif annotation.get("type") == ANNOTATION and annotation.find(SETTINGS) is not None:
                 # in the ssd:System (as export-ssp writes it since SSP 2.0) or the root (before)
-                self.settings = _settings(annotation.find(SETTINGS).text, self.where, annotation, self.problems)
+                self.settings = _settings(annotation.find(SETTINGS).text, self.where, annotation, self.problems,
+                                          self.folder)
                 self.settings_element = annotation
             elif annotation.get("type") == OMS_ANNOTATION and self.oms_step is None and self._oms_step(annotation):
                 continue
@@ -241,6 +252,7 @@ class _Reader:
             raise ConfigurationError([f"system file {path} does not exist"])
         ssd = _extract(path) if path.suffix == ".ssp" else path
         self.folder = ssd.parent
+        self.archived = ssd is not path
         self.where = Where(str(path) if ssd is path else f"{path} (SystemStructure.ssd)")
         self.open_file = bindings.opener(self.folder)
         root = parse(ssd.read_bytes(), self.where)
@@ -397,11 +409,19 @@ class _Reader:
             self.problems.error(self.where, element, f"source {source!r}: only relative or absolute file paths are "
                                 "implemented, not URLs")
             return
-        source = source.removeprefix("file:")
-        path = str((self.folder / source).resolve()) if not Path(source).is_absolute() else source
+        readable = True
+        if self.archived:  # what an archive runs is what it brings
+            found, why = bindings.inside(self.folder, source)
+            if found is None:  # declared as written, its connectors too, and never read
+                self.problems.error(self.where, element, f"source '{shown_text(source)}': {why}")
+            readable, path = found is not None, str(found or source)
+        else:  # a loose SSD names FMUs where they are (export-ssp writes their absolute paths)
+            source = source.removeprefix("file:")
+            path = str((self.folder / source).resolve()) if not Path(source).is_absolute() else source
         component = Component(name, path, {})
         self.flat.components[name] = component
-        self.describe(component)
+        if readable:
+            self.describe(component)
         for child in children:
             if child.tag == q(SSD, "Connectors"):
                 for connector in self.connectors(child, name, of_system=False):
