@@ -175,6 +175,7 @@ class _Reader:
         self.flat = _Flat()
         self.schema = []
         self.version = "1.0"
+        self._fed_by_count = self._fed_by_index = None
 
     # --- shapes ---------------------------------------------------------------------------------
     def check(self, element, attributes, children=(), required=()):
@@ -578,7 +579,7 @@ class _Reader:
                                         f"column of {source}; a transformation on its way is not implemented")
                 continue
             if source.of_system:
-                if not any(source.key == k for k in self.flat.feeds):
+                if source.key not in self.flat.feeds:
                     self.problems.warn(self.where, nodes[0], f"{target} is fed by the system connector {source}, which "
                                        "nothing feeds; it keeps its start value (or the one a parameter binding gives)")
                 continue
@@ -610,21 +611,33 @@ class _Reader:
         feeds)."""
         full = f"{path}.{name}" if path else name
         # every component whose name and a variable's make up the name (punning included); a
-        # component whose FMU cannot be read takes the name (the master then reports the FMU)
-        found = [(c, full[len(c) + 1:]) for c in self.flat.components if full.startswith(c + ".")
-                 and (c not in self.flat.variables or full[len(c) + 1:] in self.flat.variables[c])]
+        # component whose FMU cannot be read takes the name (the master then reports the FMU).
+        # The components are looked up at each dot, not searched: a binding costs its name's length
+        dots = [i for i, character in enumerate(full) if character == "."]
+        found = [(full[:i], full[i + 1:]) for i in dots if full[:i] in self.flat.components and
+                 (full[:i] not in self.flat.variables or full[i + 1:] in self.flat.variables[full[:i]])]
         owner, _, connector = full.rpartition(".")
-        if (True, owner, connector) in self.flat.connectors:
+        for key, hops, nodes in self._fed_by().get((True, owner, connector), []):
+            if any(hop.transformation for hop in hops):
+                self.problems.error(self.where, nodes[-1], f"the value bound to the system connector {full} "
+                                    f"reaches {key[1]}.{key[2]} through a transformation, which is not "
+                                    "implemented for parameter values")
+            found.append((key[1], key[2]))
+        return found
+
+    def _fed_by(self):
+        """{key of a system connector: [(key of a component's connector, hops, elements)] it feeds},
+        the way of every connection followed once, again only when connections were added since
+        (a system's bindings are read after its connections, and a nested system's before those
+        around it): looked up per binding, an SSD's bindings take linear time, not quadratic."""
+        if self._fed_by_count != len(self.flat.feeds):
+            index = {}
             for key in self.flat.feeds:
                 source, hops, nodes = self._way(key)
-                if key[0] or source.key != (True, owner, connector):
-                    continue
-                if any(hop.transformation for hop in hops):
-                    self.problems.error(self.where, nodes[-1], f"the value bound to the system connector {full} "
-                                        f"reaches {key[1]}.{key[2]} through a transformation, which is not "
-                                        "implemented for parameter values")
-                found.append((key[1], key[2]))
-        return found
+                if not key[0] and source.of_system:
+                    index.setdefault(source.key, []).append((key, hops, nodes))
+            self._fed_by_index, self._fed_by_count = index, len(self.flat.feeds)
+        return self._fed_by_index
 
     def _apply(self, component, variable, value, node):
         variables = self.flat.variables.get(component)
