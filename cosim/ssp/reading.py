@@ -20,11 +20,11 @@ from pathlib import Path
 from ..engine import archive, scratch
 from ..engine.loading import fmi_unit, read_description, unit_of
 from ..engine.transformations import Hop, SIUnit
-from ..system import Component, ConfigurationError, Connection, Signal, System
+from ..system import Component, ConfigurationError, Connection, Signal, System, check_size
 from ..text import shown as shown_text
 from . import carried
 from . import parameters as bindings
-from .document import SSC, SSD, VERSIONS, Problems, Where, parse, q, schema_violations, shown
+from .document import SSC, SSD, SSV, VERSIONS, Problems, Where, parse, q, schema_violations, shown
 
 ANNOTATION = "org.gantry-crane-fmus.cosim"
 #: OMSimulator's annotation, whose fixed-step master gives the communication step
@@ -259,6 +259,10 @@ class _Reader:
         root = parse(ssd.read_bytes(), self.where)
         if root.tag != q(SSD, "SystemStructureDescription"):
             raise ConfigurationError([f"{self.where.at(root)}: the root element is not ssd:SystemStructureDescription"])
+        # the system's size before any work on it: what the SSD declares, nested systems included,
+        # its inline parameter values counted with its connections (each binds one value)
+        check_size(sum(1 for _ in root.iter(q(SSD, "Component"))),
+                   sum(1 for _ in root.iter(q(SSD, "Connection"), q(SSV, "Parameter"))), str(self.where.name))
         self.schema = schema_violations(root, self.where)
         self.settings, self.settings_element, self.oms_step = {}, root, None
         if root.get("version") in VERSIONS:
