@@ -8,7 +8,7 @@ import build_fmus
 from fmu_framework import cache
 
 from . import scenario
-from .commands.common import RESULTS, apply_overrides, checked, load_system, progress, warn
+from .commands.common import RESULTS, apply_overrides, checked, load_system, progress, results_folder, warn
 from .commands.fmus import command_fmus, version
 from .commands.studies import command_identify, command_montecarlo, command_sweep, command_tune
 from .engine.master import ALGORITHMS
@@ -40,7 +40,7 @@ def command_run(args):
     real_time = _real_time(args)
     system, base_dir = load_system(args)
     apply_overrides(system, args, base_dir)
-    out = args.out or RESULTS / system.name
+    out = args.out or results_folder(system.name, args.system or scenario.file(args.scenario))
     print(f"{system.name}: {system.description}")
     watcher = None
     if args.watch:

@@ -1,13 +1,33 @@
 """What the commands of crane-cosim share: the results folder, loading a scenario or an SSP system
 with the command line's overrides, warnings and progress on the terminal."""
+import re
 import sys
-from pathlib import Path
+from pathlib import Path, PurePosixPath, PureWindowsPath
 
 from .. import scenario
 from ..paper import project_fmus
 from ..system import ConfigurationError
+from ..text import shown
 
 RESULTS = Path.cwd() / "results"
+#: what a name may not hold to be one folder of its own: a separator of any platform, NUL and the
+#: other control characters
+_UNSAFE = re.compile(r"[/\\\x00-\x1f\x7f-\x9f]")
+
+
+def results_folder(name, where):
+    """RESULTS / ``name``: the default folder of a run, ``name`` (the system's, from a file:
+    ``where``) refused unless it is one plain path component. A name that climbs (".."), is
+    absolute or holds a separator would write and delete results elsewhere; it is refused rather
+    than changed, since a changed name writes where the user did not say and two names could
+    become one folder, each run deleting the other's results."""
+    text = str(name)
+    if text in ("", ".", "..") or _UNSAFE.search(text) or PurePosixPath(text).is_absolute() or \
+            PureWindowsPath(text).is_absolute() or PureWindowsPath(text).drive:
+        raise ConfigurationError([f"{where}: the system name '{shown(text)}' cannot be the name of a results folder "
+                                  "(it must be one folder name: not empty, '.' or '..', no '/', '\\', drive or "
+                                  "control character); give --out FOLDER"])
+    return RESULTS / text
 
 
 def load_system(args):
