@@ -85,6 +85,7 @@ class Master:
             raise ConfigurationError(self.pacing.check())
         self.system = system
         self.algorithm = algorithm
+        self.base_dir = base_dir  # where the system's relative files are (its CSV signals)
         self.real_time = self.pacing is not None
         self.pacer = None  # the run's Pacer, in real time
         self.units = {}

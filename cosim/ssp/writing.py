@@ -127,6 +127,31 @@ class _Document:
         return ET.tostring(self.root, encoding="UTF-8", xml_declaration=True)
 
 
+def _tables(plan, base_dir, path, archive, log):
+    """{archive member: file} of the CSV signals, which an SSP must bring: run --system reads
+    no file outside the archive (or the .ssd's folder). In an archive each is resources/NAME.csv,
+    the annotation naming it so; an .ssd names it relative to its folder where it lies there,
+    and else as it is, with a line to ``log`` saying that run --system will refuse it."""
+    tables = {}
+    for name, entry in plan.signals.items():
+        if entry.get("kind") != "csv":
+            continue
+        table = (Path(base_dir) / entry.get("file", "")).resolve()
+        if archive:
+            member = f"resources/{table.name}"
+            if tables.get(member, table) != table:
+                raise ConfigurationError([f"{path}: two different CSV files named {table.name}; the archive holds "
+                                          "resources/NAME.csv once"])
+            tables[member], entry["file"] = table, member
+        elif table.is_relative_to(path.parent.resolve()):
+            entry["file"] = table.relative_to(path.parent.resolve()).as_posix()
+        else:
+            entry["file"] = str(table)
+            log(f"signal {name!r}: its CSV file {table} is outside the folder of {path}; run --system reads only "
+                "files in that folder: copy it there, or export an .ssp, which holds it")
+    return tables
+
+
 def write(master, path, version="1.0", signal_block=None, log=print):
     """Write the system of a checked ``Master`` as an .ssp archive (FMUs inside) or an .ssd file.
 
@@ -194,6 +219,7 @@ def write(master, path, version="1.0", signal_block=None, log=print):
     for block in plan.blocks:
         for component, variable in block.targets:
             document.connect(block.element, block.output, names.of(component), variable)
+    tables = _tables(plan, master.base_dir, path, archive, log)
     text = document.finish(system.stop_time, plan.settings(master))
     path.parent.mkdir(parents=True, exist_ok=True)
     if not archive:
@@ -206,7 +232,7 @@ def write(master, path, version="1.0", signal_block=None, log=print):
     partial = path.with_suffix(".ssp.part")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as ssp:
         ssp.writestr("SystemStructure.ssd", text)
-        for member, fmu in sources.items():
+        for member, fmu in {**sources, **tables}.items():
             ssp.write(fmu, member)
     partial.replace(path)
     return path
