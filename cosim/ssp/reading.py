@@ -13,19 +13,18 @@ graphical elements) have no effect on a simulation and are accepted as such.
 """
 import json
 import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fmpy import read_model_description
 
-from ..engine import scratch
-from ..engine.loading import fmi_unit, unit_of
+from ..engine import archive, scratch
+from ..engine.loading import fmi_unit, read_description, unit_of
 from ..engine.transformations import Hop, SIUnit
-from ..system import Component, ConfigurationError, Connection, Signal, System
+from ..system import Component, ConfigurationError, Connection, Signal, System, check_size
+from ..text import shown as shown_text
 from . import carried
 from . import parameters as bindings
-from .document import SSC, SSD, VERSIONS, Problems, Where, parse, q, schema_violations, shown
+from .document import SSC, SSD, SSV, VERSIONS, Problems, Where, parse, q, schema_violations, shown
 
 ANNOTATION = "org.gantry-crane-fmus.cosim"
 #: OMSimulator's annotation, whose fixed-step master gives the communication step
@@ -70,30 +69,24 @@ _SSP2_ONLY = {*(q(SSC, t) for t in _SSP2_TYPES), q(SSC, "Clock"), q(SSD, "Clock"
 
 
 def _extract(path):
-    """Extract an .ssp archive to a folder removed at exit; refuses members that climb out."""
+    """Extract an .ssp archive to a folder removed at exit (refused as ``archive.extract`` refuses it)."""
     try:
-        with zipfile.ZipFile(path) as archive:
-            member = scratch.climbing_member(archive.namelist())
-            if member is not None:
-                raise ConfigurationError([f"{path}: member {member!r} would be written outside the extraction folder"])
-            if "" in archive.namelist():  # zipfile's extraction fails on it with an IndexError
-                raise ConfigurationError([f"{path}: not a readable SSP archive: a member has an empty name"])
-            if "SystemStructure.ssd" not in archive.namelist():
-                raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
-            folder = scratch.folder("ssp_")
-            archive.extractall(folder)
-    # what a damaged or unusual archive raises: bad CRCs and headers, deflate errors, encryption,
-    # truncation, undecodable names, members that clash with folders or are too long
-    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, RuntimeError, NotImplementedError,
-            UnicodeDecodeError) as error:
-        raise ConfigurationError([f"{path}: not a readable SSP archive: {error}"]) from None
+        with zipfile.ZipFile(path) as opened:
+            names = opened.namelist()
+    except archive.DAMAGED as error:
+        raise ConfigurationError([f"{path}: not a readable SSP archive: {shown_text(error)}"]) from None
+    if "SystemStructure.ssd" not in names:
+        raise ConfigurationError([f"{path}: an SSP archive must hold SystemStructure.ssd at its root"])
+    folder = archive.extract(path, scratch.folder("ssp_"), "SSP archive")
     if not (Path(folder) / "SystemStructure.ssd").is_file():
         raise ConfigurationError([f"{path}: SystemStructure.ssd in the archive is not a file"])
     return Path(folder) / "SystemStructure.ssd"
 
 
-def _settings(text, where, element, problems):
-    """The annotation's JSON object, its signals checked; {} (and a problem) if it is malformed."""
+def _settings(text, where, element, problems, folder):
+    """The annotation's JSON object, its signals checked; {} (and a problem) if it is malformed.
+    A CSV signal's file is one the SSP brings, in ``folder`` (the archive's, or the loose SSD's):
+    its path is made absolute there, and any other is refused before it is read."""
     try:
         extra = json.loads(text or "{}")
     except RecursionError:
@@ -131,6 +124,14 @@ def _settings(text, where, element, problems):
                            f"{spec.get('function')!r}; a system file may only call functions of "
                            f"{TRUSTED_FUNCTIONS.rstrip(':')} (scenario files may call any)")
             del signals[name]
+        elif spec.get("kind") == "csv":
+            path, why = bindings.inside(folder, spec.get("file"))
+            if path is None:
+                problems.error(where, element, f"the {ANNOTATION} annotation: signal {name!r}: its CSV file "
+                               f"'{shown_text(spec.get('file'))}' {why}")
+                del signals[name]
+            else:
+                spec["file"] = str(path)  # absolute: relative, it would be looked for beside the .ssp
     return extra
 
 
@@ -174,6 +175,7 @@ class _Reader:
         self.flat = _Flat()
         self.schema = []
         self.version = "1.0"
+        self._fed_by_count = self._fed_by_index = None
 
     # --- shapes ---------------------------------------------------------------------------------
     def check(self, element, attributes, children=(), required=()):
@@ -217,7 +219,8 @@ class _Reader:
                 self.problems.error(self.where, annotation, "expected ssc:Annotation")
             elif annotation.get("type") == ANNOTATION and annotation.find(SETTINGS) is not None:
                 # in the ssd:System (as export-ssp writes it since SSP 2.0) or the root (before)
-                self.settings = _settings(annotation.find(SETTINGS).text, self.where, annotation, self.problems)
+                self.settings = _settings(annotation.find(SETTINGS).text, self.where, annotation, self.problems,
+                                          self.folder)
                 self.settings_element = annotation
             elif annotation.get("type") == OMS_ANNOTATION and self.oms_step is None and self._oms_step(annotation):
                 continue
@@ -250,11 +253,16 @@ class _Reader:
             raise ConfigurationError([f"system file {path} does not exist"])
         ssd = _extract(path) if path.suffix == ".ssp" else path
         self.folder = ssd.parent
+        self.archived = ssd is not path
         self.where = Where(str(path) if ssd is path else f"{path} (SystemStructure.ssd)")
         self.open_file = bindings.opener(self.folder)
         root = parse(ssd.read_bytes(), self.where)
         if root.tag != q(SSD, "SystemStructureDescription"):
             raise ConfigurationError([f"{self.where.at(root)}: the root element is not ssd:SystemStructureDescription"])
+        # the system's size before any work on it: what the SSD declares, nested systems included,
+        # its inline parameter values counted with its connections (each binds one value)
+        check_size(sum(1 for _ in root.iter(q(SSD, "Component"))),
+                   sum(1 for _ in root.iter(q(SSD, "Connection"), q(SSV, "Parameter"))), str(self.where.name))
         self.schema = schema_violations(root, self.where)
         self.settings, self.settings_element, self.oms_step = {}, root, None
         if root.get("version") in VERSIONS:
@@ -406,11 +414,19 @@ class _Reader:
             self.problems.error(self.where, element, f"source {source!r}: only relative or absolute file paths are "
                                 "implemented, not URLs")
             return
-        source = source.removeprefix("file:")
-        path = str((self.folder / source).resolve()) if not Path(source).is_absolute() else source
+        readable = True
+        if self.archived:  # what an archive runs is what it brings
+            found, why = bindings.inside(self.folder, source)
+            if found is None:  # declared as written, its connectors too, and never read
+                self.problems.error(self.where, element, f"source '{shown_text(source)}': {why}")
+            readable, path = found is not None, str(found or source)
+        else:  # a loose SSD names FMUs where they are (export-ssp writes their absolute paths)
+            source = source.removeprefix("file:")
+            path = str((self.folder / source).resolve()) if not Path(source).is_absolute() else source
         component = Component(name, path, {})
         self.flat.components[name] = component
-        self.describe(component)
+        if readable:
+            self.describe(component)
         for child in children:
             if child.tag == q(SSD, "Connectors"):
                 for connector in self.connectors(child, name, of_system=False):
@@ -424,7 +440,7 @@ class _Reader:
         """The FMU's variables and units, where its model description can be read (else the master
         reports why it cannot)."""
         try:
-            description = read_model_description(component.source, validate=False)
+            description = read_description(component.source, validate=False)
         except Exception:  # the master says what is wrong with the FMU
             return
         definitions = {u.name: u for u in description.unitDefinitions}
@@ -567,7 +583,7 @@ class _Reader:
                                         f"column of {source}; a transformation on its way is not implemented")
                 continue
             if source.of_system:
-                if not any(source.key == k for k in self.flat.feeds):
+                if source.key not in self.flat.feeds:
                     self.problems.warn(self.where, nodes[0], f"{target} is fed by the system connector {source}, which "
                                        "nothing feeds; it keeps its start value (or the one a parameter binding gives)")
                 continue
@@ -599,21 +615,33 @@ class _Reader:
         feeds)."""
         full = f"{path}.{name}" if path else name
         # every component whose name and a variable's make up the name (punning included); a
-        # component whose FMU cannot be read takes the name (the master then reports the FMU)
-        found = [(c, full[len(c) + 1:]) for c in self.flat.components if full.startswith(c + ".")
-                 and (c not in self.flat.variables or full[len(c) + 1:] in self.flat.variables[c])]
+        # component whose FMU cannot be read takes the name (the master then reports the FMU).
+        # The components are looked up at each dot, not searched: a binding costs its name's length
+        dots = [i for i, character in enumerate(full) if character == "."]
+        found = [(full[:i], full[i + 1:]) for i in dots if full[:i] in self.flat.components and
+                 (full[:i] not in self.flat.variables or full[i + 1:] in self.flat.variables[full[:i]])]
         owner, _, connector = full.rpartition(".")
-        if (True, owner, connector) in self.flat.connectors:
+        for key, hops, nodes in self._fed_by().get((True, owner, connector), []):
+            if any(hop.transformation for hop in hops):
+                self.problems.error(self.where, nodes[-1], f"the value bound to the system connector {full} "
+                                    f"reaches {key[1]}.{key[2]} through a transformation, which is not "
+                                    "implemented for parameter values")
+            found.append((key[1], key[2]))
+        return found
+
+    def _fed_by(self):
+        """{key of a system connector: [(key of a component's connector, hops, elements)] it feeds},
+        the way of every connection followed once, again only when connections were added since
+        (a system's bindings are read after its connections, and a nested system's before those
+        around it): looked up per binding, an SSD's bindings take linear time, not quadratic."""
+        if self._fed_by_count != len(self.flat.feeds):
+            index = {}
             for key in self.flat.feeds:
                 source, hops, nodes = self._way(key)
-                if key[0] or source.key != (True, owner, connector):
-                    continue
-                if any(hop.transformation for hop in hops):
-                    self.problems.error(self.where, nodes[-1], f"the value bound to the system connector {full} "
-                                        f"reaches {key[1]}.{key[2]} through a transformation, which is not "
-                                        "implemented for parameter values")
-                found.append((key[1], key[2]))
-        return found
+                if not key[0] and source.of_system:
+                    index.setdefault(source.key, []).append((key, hops, nodes))
+            self._fed_by_index, self._fed_by_count = index, len(self.flat.feeds)
+        return self._fed_by_index
 
     def _apply(self, component, variable, value, node):
         variables = self.flat.variables.get(component)

@@ -10,10 +10,10 @@ import json
 import math
 
 import numpy as np
-from fmpy import read_model_description
 from scipy.stats import qmc
 
 from .. import scenario
+from ..engine.loading import read_description
 from ..paper import plots, project_fmus
 from ..system import ConfigurationError
 from .study import Run, Study
@@ -45,7 +45,7 @@ def nominal(scenario_name, name):
         raise ConfigurationError([f"{name}: {scenario_name} has no component {component!r}"])
     value = system.components[component].parameters.get(variable)
     if value is None:
-        found = {v.name: v for v in read_model_description(system.components[component].source).modelVariables}
+        found = {v.name: v for v in read_description(system.components[component].source).modelVariables}
         if variable not in found or found[variable].type != "Real" or found[variable].causality != "parameter":
             raise ConfigurationError([f"{name}: {system.components[component].source} has no Real parameter {variable!r}"])
         value = float(found[variable].start)
