@@ -62,3 +62,10 @@ def check(name, count, what):
     if count > limit:
         raise ConfigurationError([f"{what}: {count:,} {DEFAULTS[name][1]} exceed the limit {name} = {limit:,}; "
                                   f"if you trust the file, raise it: crane-cosim --limit {name}=N"])
+
+
+def check_system(components, connections, what):
+    """Refuse a system (``what`` names it, or its file) of more components or connections than
+    the limits components and connections allow: a scenario's or an SSP's, whatever reads it."""
+    check("components", components, what)
+    check("connections", connections, what)

@@ -13,6 +13,7 @@ import math
 import tomllib
 from pathlib import Path
 
+from . import limits
 from .system import Component, ConfigurationError, Connection, Signal, System, read_document
 
 #: the paper's scenarios: data of the paper's layer (cosim/paper/), read here by name
@@ -228,6 +229,7 @@ def from_data(name, data, resolve_fmu, base_dir, where=None):
         files = []
     if problems:
         raise ConfigurationError(problems)
+    limits.check_system(len(components), len(connections), where or name)
     annotations = {k: v for k, v in data.items() if k not in _SYSTEM_KEYS}
     system = System(name, components, connections, signals, data.get("stop_time", 20.0), data.get("step", 0.005),
                     data.get("description", ""), annotations, data.get("output_interval"))

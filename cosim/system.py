@@ -2,7 +2,6 @@
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
-from .text import shown
 
 
 class ConfigurationError(ValueError):
@@ -81,9 +80,6 @@ class System:
     output_interval: float = None  # [s] between recorded rows, a multiple of step; None: every step
     warnings: list = field(default_factory=list)  # what the reader of its file accepted with a remark
 
-    def __post_init__(self):
-        check_size(len(self.components), len(self.connections), f"system '{shown(self.name)}'")
-
     def set(self, assignment):
         """Apply a "component.variable=value" override (value parsed as a number or a bool)."""
         target, sep, text = assignment.partition("=")
@@ -94,14 +90,6 @@ class System:
             raise ConfigurationError([f"--set {assignment!r}: no component {component!r}; "
                                       f"the components are {', '.join(self.components)}"])
         self.components[component].parameters[variable] = parse_value(text.strip())
-
-
-def check_size(components, connections, what):
-    """Refuse a system (``what`` names it, or its file) of more components or connections than
-    the limits components and connections allow: a scenario's or an SSP's, whatever reads it."""
-    from . import limits  # which imports this module
-    limits.check("components", components, what)
-    limits.check("connections", connections, what)
 
 
 def parse_value(text):

@@ -18,7 +18,7 @@ from fmpy.validation import validate_fmu
 from conftest import VENDOR, c_host_environment
 from cosim.paper import project_fmus, runner
 from cosim import scenario
-from cosim_helpers import cosim, results
+from cosim_helpers import cosim, results, signal_package
 
 NAMES = scenario.names()
 SIMULATED = [name for name in NAMES if not scenario.load(name).annotations.get("hardware")]
@@ -194,10 +194,10 @@ def test_a_c_host_without_python_runs_the_container_of_two_python_fmus(export, c
         assert np.max(np.abs(theirs[:, index] - ours[column])) < 1e-12, column
 
 
-def _refused(folder, *arguments):
+def _refused(folder, *arguments, env=None):
     """crane-cosim export-fmu with ``arguments``: exit 2, one line, nothing written in ``folder``."""
     before = sorted(folder.iterdir())
-    done = cosim("export-fmu", *arguments)
+    done = cosim("export-fmu", *arguments, env=env)
     assert done.returncode == 2, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert sorted(folder.iterdir()) == before
@@ -264,6 +264,8 @@ def test_a_model_exchange_only_fmu_is_refused(vendor_fmu, tmp_path):
     ('kind = "function"\nfunction = "math:cos"', "(math:cos): export-fmu packs constants and the functions"),
 ])
 def test_signals_that_cannot_travel_inside_are_refused_by_name(fmus, tmp_path, signal, message):
+    """math:cos registered as an installed package would (a file may call nothing else), but not
+    one of the functions export-fmu has a block for."""
     (tmp_path / "x_d.csv").write_text("time,x_d\n0,0.6\n20,0.6\n")
     system = _scenario(tmp_path, fmus, f"""
 [components.plant]
@@ -274,7 +276,8 @@ fmu = "CONTROLLER_FMU"
 {signal}
 targets = ["controller.x_d"]
 """)
-    assert message in _refused(tmp_path, system, tmp_path / "x.fmu")
+    registered = signal_package(tmp_path / "installed", ["math:cos"])
+    assert message in _refused(tmp_path, system, tmp_path / "x.fmu", env=registered)
 
 
 def test_the_master_runs_an_e1_container_like_its_own_loop(export, tmp_path):

@@ -301,9 +301,9 @@ def test_a_system_beyond_the_limits_is_refused(exported, tmp_path, limit, messag
     scenario_file, system = exported
     line = refused(run(system, "--out", tmp_path / "out", env={"CRANE_COSIM_LIMITS": limit}), str(system), message)
     assert "crane-cosim --limit" in line
-    if limit == "components=1":  # a scenario's too, where it becomes a system
+    if limit == "components=1":  # a scenario's too, named by its file
         done = cosim("run", scenario_file, "--out", tmp_path / "out", env={"CRANE_COSIM_LIMITS": limit})
-        refused(done, "system 'e1-hostile'", message)
+        refused(done, str(scenario_file), message)
     assert not (tmp_path / "out").exists()
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 COSIM = Path(__file__).resolve().parent.parent / "cosim"
 #: the rooms of cosim/, lowest first; a room imports from rooms of lower layers and from itself
-LAYERS = (("cosim.system",), ("cosim.scenario",), ("cosim.engine",), ("cosim.ssp", "cosim.swap"), ("cosim.paper",),
+LAYERS = (("cosim.text",), ("cosim.system",), ("cosim.limits",), ("cosim.scenario",), ("cosim.engine",), ("cosim.ssp", "cosim.swap"), ("cosim.paper",),
           ("cosim.studies", "cosim.view", "cosim.export"), ("cosim.report",), ("cosim.commands",),
           ("cosim.cli",), ("cosim",))
 #: what the engine must not import: the paper's layer and the project's model and FMU packages

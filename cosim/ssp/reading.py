@@ -17,10 +17,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
+from .. import limits
 from ..engine import archive, scratch
 from ..engine.loading import fmi_unit, read_description, unit_of
 from ..engine.transformations import Hop, SIUnit
-from ..system import Component, ConfigurationError, Connection, Signal, System, check_size
+from ..system import Component, ConfigurationError, Connection, Signal, System
 from ..text import shown as shown_text
 from . import carried
 from . import parameters as bindings
@@ -261,7 +262,7 @@ class _Reader:
             raise ConfigurationError([f"{self.where.at(root)}: the root element is not ssd:SystemStructureDescription"])
         # the system's size before any work on it: what the SSD declares, nested systems included,
         # its inline parameter values counted with its connections (each binds one value)
-        check_size(sum(1 for _ in root.iter(q(SSD, "Component"))),
+        limits.check_system(sum(1 for _ in root.iter(q(SSD, "Component"))),
                    sum(1 for _ in root.iter(q(SSD, "Connection"), q(SSV, "Parameter"))), str(self.where.name))
         self.schema = schema_violations(root, self.where)
         self.settings, self.settings_element, self.oms_step = {}, root, None
