@@ -119,17 +119,47 @@ class Model:
                           separators=(",", ":"))
 
     def restore(self, text):
-        """Take the FMU state of ``snapshot``'s text (the status layer has checked that it is this
-        model's, unchanged)."""
+        """Take the FMU state of ``snapshot``'s text. The status layer has checked that the bytes
+        are this model's and build's, unchanged (CRC-32); the text is still checked whole before
+        anything is applied, since a state from someone else can be made with a right CRC: every
+        variable of its kind (a Real a float, an Integer an int, a Boolean a bool, a String a
+        str, an Enumeration one of its items), a parameter or input as a set would take it, the
+        attributes of ``SNAPSHOT``'s kinds, a mode of the state machine."""
         if self.SNAPSHOT is None:
             raise Refused(self.NO_SNAPSHOT)
-        state = json.loads(text)
+        try:
+            state = json.loads(text)
+        except ValueError as error:
+            raise Refused(f"the FMU state's model text is not JSON ({error})") from None
+        if not isinstance(state, dict) or set(state) != set(_SNAPSHOT_KEYS):
+            raise Refused(f"the FMU state's model text is not a snapshot of a model: expected an object of "
+                          f"{', '.join(_SNAPSHOT_KEYS)}, got {_excerpt(state)}")
         if state["model"] != type(self).__name__:
-            raise Refused(f"the FMU state is {state['model']}'s, not {type(self).__name__}'s")
+            raise Refused(f"the FMU state is {_excerpt(state['model'])}'s, not {type(self).__name__}'s")
+        variables, attributes = state["variables"], state["attributes"]
+        names = [v.name for v in self.VARIABLES]
+        if not isinstance(variables, dict) or set(variables) != set(names):
+            raise Refused(f"the FMU state's variables are not {type(self).__name__}'s: expected an object of "
+                          f"{', '.join(names)}, got {_excerpt(variables)}")
         for variable in self.VARIABLES:
-            setattr(self, variable.name, state["variables"][variable.name])
-        for name in (*self.SNAPSHOT, *self.SLAVE_SNAPSHOT):
-            setattr(self, name, _decoded(state["attributes"][name]))
+            problem = _restored_problem(variable, variables[variable.name])
+            if problem:
+                raise Refused(f"the FMU state gives {problem}")
+        kept = (*self.SNAPSHOT, *self.SLAVE_SNAPSHOT)
+        if not isinstance(attributes, dict) or set(attributes) != set(kept):
+            raise Refused(f"the FMU state's attributes are not {type(self).__name__}'s: expected an object of "
+                          f"{', '.join(kept) or 'none'}, got {_excerpt(attributes)}")
+        for name in kept:
+            if not _restorable(attributes[name]):
+                raise Refused(f"the FMU state gives the attribute {name} the value {_excerpt(attributes[name])}; "
+                              "expected a number, a text, null or {\"tuple\": [...]} of them")
+        if state["mode"] not in MODES or not isinstance(state["stale"], bool):
+            raise Refused(f"the FMU state gives the mode {_excerpt(state['mode'])} and stale "
+                          f"{_excerpt(state['stale'])}; expected one of {', '.join(MODES)} and true or false")
+        for name, value in variables.items():
+            setattr(self, name, value)
+        for name in kept:
+            setattr(self, name, _decoded(attributes[name]))
         self.mode, self._stale = state["mode"], state["stale"]
 
     def offered_state(self, function):
@@ -282,6 +312,44 @@ class Model:
 
     def _store(self, variable, value):
         setattr(self, variable.name, variable.items[value - 1] if variable.kind == "Enumeration" else value)
+
+
+#: the keys of ``Model.snapshot``'s text, and the modes a model can be in (fmi3.MODES among them)
+_SNAPSHOT_KEYS = ("model", "mode", "stale", "variables", "attributes")
+MODES = ("instantiated", "initialization", "step", "event", "continuous", "terminated")
+#: the Python type of each kind's value in a snapshot (an Enumeration is held by its item name)
+_TYPES = {"Real": float, "Integer": int, "Boolean": bool, "String": str, "Enumeration": str}
+
+
+def _excerpt(value, width=80):
+    """``value`` as JSON, cut to ``width`` characters, for a refusal's message."""
+    text = json.dumps(value)
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
+def _restored_problem(variable, value):
+    """Why a snapshot's ``value`` cannot be ``variable``'s, or None: of its kind's type (bool is no
+    Integer and no Real, an int no Real: a snapshot writes a Real as a float), and for a parameter
+    or an input one that a set would take (an output is whatever the model computed)."""
+    expected = _TYPES[variable.kind]
+    if type(value) is not expected:
+        article = "an" if variable.kind[0] in "AEIOU" else "a"
+        return (f"{variable.name} ({article} {variable.kind}) the value {_excerpt(value)}, which is not a "
+                f"{expected.__name__}")
+    if variable.kind == "Enumeration":
+        if value not in variable.items:
+            return f"{variable.name} the item {_excerpt(value)}; it must be {variable.allowed()}"
+        return None
+    if variable.causality != "output":
+        return variable.problem(value)
+    return None
+
+
+def _restorable(value):
+    """Whether ``value`` is what ``_encoded`` writes: a number, a text, None or a tuple of them."""
+    if isinstance(value, dict):
+        return set(value) == {"tuple"} and isinstance(value["tuple"], list) and all(map(_restorable, value["tuple"]))
+    return value is None or isinstance(value, (int, float, str))
 
 
 def _encoded(value):

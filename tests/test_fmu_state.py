@@ -423,3 +423,81 @@ def test_a_null_or_foreign_state_pointer_is_refused(units):
     assert "the FMU state is of CraneController (FMI 2.0" in plant.refused("setFMUstate", other)
     controller.slave.freeFMUstate(other)
     _still_usable(plant, controller)
+
+
+#: where the model's text begins in the serialized form (docs/importing.md, "The serialized form")
+TEXT_AT = 8 + 4 + 4 + 64 + 64 + 4 * 4 + 4 * 8 + 8
+
+
+def _with_text(data, change):
+    """``data`` with its model text (JSON) changed by ``change(document)`` and its length and
+    CRC-32 made right again: a well-formed state that only the model's own checks can refuse."""
+    import zlib
+    length = int.from_bytes(data[TEXT_AT - 8:TEXT_AT], "little")
+    document = json.loads(data[TEXT_AT:TEXT_AT + length])
+    change(document)
+    text = json.dumps(document, separators=(",", ":")).encode()
+    body = data[:TEXT_AT - 8] + len(text).to_bytes(8, "little") + text
+    return body + zlib.crc32(body).to_bytes(4, "little")
+
+
+def _set(key, name, value):
+    return lambda document: document[key].__setitem__(name, value)
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+@pytest.mark.parametrize("model, change, expected", [
+    ("CranePlant", _set("variables", "M", "6.5"), 'M (a Real) the value "6.5", which is not a float'),
+    ("CranePlant", _set("variables", "M", 6), "M (a Real) the value 6, which is not a float"),
+    ("CranePlant", _set("variables", "x", True), "x (a Real) the value true, which is not a float"),
+    ("CranePlant", _set("variables", "M", -1.0), "M = -1.0 refused"),
+    ("CraneController", _set("variables", "estimate_rates", 1), "estimate_rates (a Boolean) the value 1, which is not a bool"),
+    ("CraneController", _set("variables", "saturation", 2), "saturation (an Enumeration) the value 2, which is not a str"),
+    ("CraneController", _set("variables", "saturation", "none of them"), 'saturation the item "none of them"'),
+    ("CranePlant", lambda document: document["variables"].pop("M"), "the FMU state's variables are not CranePlant's"),
+    ("CranePlant", _set("attributes", "state", [0.0, 0.0]), "the attribute state the value [0.0, 0.0]"),
+    ("CranePlant", _set("attributes", "state", {"tuple": [{}]}), "the attribute state the value"),
+    ("CranePlant", lambda document: document.__setitem__("mode", "flying"), 'the mode "flying"'),
+    ("CranePlant", lambda document: document.clear(), "is not a snapshot of a model"),
+])
+def test_a_restored_state_whose_values_have_the_wrong_type_is_refused_by_the_model(units, fmi, model, change,
+                                                                                    expected):
+    plant, controller = units(fmi)
+    unit = plant if model == "CranePlant" else controller
+    deserialize, put, free = (("deserializeFMUState", "setFMUState", "freeFMUState") if fmi == "3"
+                              else ("deSerializeFMUstate", "setFMUstate", "freeFMUstate"))
+    state = getattr(unit.slave, deserialize)(_with_text(_serialized(unit), change))  # well-formed: taken
+    message = unit.refused(put, state)
+    getattr(unit.slave, free)(state)
+    assert f"{model.lower()}': fmi{fmi}Set" in message and expected in message, message
+    _still_usable(plant, controller)
+
+
+def test_every_kind_of_a_restored_value_is_checked():
+    """Integer and String, which the crane's models do not have, as Real and Boolean: the model's
+    ``restore`` refuses a value of another type before it applies anything."""
+    from itertools import count
+    from fmu_framework.model import Model, Refused
+    from fmu_framework.variables import Variable
+    references = count()
+
+    class Typed(Model):
+        VARIABLES = (Variable("r", "parameter", "a real", 1.0), Variable("n", "parameter", "an integer", 2, "1",
+                                                                         kind="Integer"),
+                     Variable("b", "parameter", "a flag", False, "", kind="Boolean"),
+                     Variable("s", "parameter", "a text", "a", "", kind="String"))
+        SLAVE_SNAPSHOT = ()
+
+        def register(self, variable):
+            return next(references)
+
+    model = Typed()
+    text = model.snapshot()
+    for name, wrong, kind in (("r", 1, "float"), ("n", 2.0, "int"), ("n", True, "int"), ("b", 0, "bool"),
+                              ("s", 1, "str")):
+        document = json.loads(text)
+        document["variables"][name] = wrong
+        with pytest.raises(Refused, match=f"{name} .* which is not a {kind}"):
+            model.restore(json.dumps(document))
+    model.restore(text)  # the state as it was written is taken
+    assert (model.r, model.n, model.b, model.s) == (1.0, 2, False, "a")
