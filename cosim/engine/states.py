@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 from ..system import ConfigurationError
+from ..text import shown
 
 FORMAT = "crane-cosim system state 1"
 
@@ -75,42 +76,108 @@ def write(path, master, k, time, states):
     partial.replace(path)  # never a half-written state under the final name
 
 
+#: the JSON type names of a state file's values, for its messages
+_KINDS = {dict: "an object", list: "a list", str: "a text", bool: "true or false", int: "a number",
+          float: "a number", type(None): "null"}
+
+
+def _shape_problems(document, where):
+    """Each key of a state file whose value is not of the shape ``write`` gives it, one line each
+    naming the key; an empty list when the file is shaped as a state file."""
+    def wrong(key, value, expected):
+        return f"{where}: {key} is {_KINDS.get(type(value), 'a value')} ({_excerpt(value)}), expected {expected}"
+
+    problems = []
+    saved = document.get("saved from")
+    if not isinstance(saved, dict):
+        return [wrong('"saved from"', saved, "an object (the system it was saved from)")]
+    for key, kind, expected in (("system", str, "a text"), ("components", dict, "an object of components"),
+                                ("connections", list, "a list of connections"), ("signals", dict, "an object of signals")):
+        if not isinstance(saved.get(key), kind):
+            problems.append(wrong(f'"saved from".{key}', saved.get(key), expected))
+    for name, component in (saved["components"].items() if isinstance(saved.get("components"), dict) else ()):
+        key = f'"saved from".components.{shown(name)}'
+        if not isinstance(component, dict):
+            problems.append(wrong(key, component, "an object of sha256, fmi, parameters"))
+        elif not isinstance(component.get("parameters", {}), dict):
+            problems.append(wrong(f"{key}.parameters", component["parameters"], "an object of parameter: value"))
+    step, time = document.get("step"), document.get("time")
+    if type(step) is not int or step < 0:
+        problems.append(wrong("step", step, "a whole number >= 0 (the communication point)"))
+    if isinstance(time, bool) or not isinstance(time, (int, float)):
+        problems.append(wrong("time", time, "a number [s]"))
+    states = document.get("states")
+    if not isinstance(states, dict):
+        problems.append(wrong("states", states, "an object of component: base64 text"))
+        return problems
+    for name, text in states.items():
+        try:
+            if not isinstance(text, str):
+                raise ValueError
+            base64.b64decode(text, validate=True)
+        except ValueError:  # binascii.Error is a ValueError
+            problems.append(wrong(f"states.{shown(name)}", text, "base64 text (the serialized FMU state)"))
+    return problems
+
+
+def _excerpt(value, width=80, quoted=True):
+    """``value`` of the file as a message quotes it: its repr (a text as it is where not
+    ``quoted``), control characters escaped, cut to ``width`` characters."""
+    text = shown(repr(value) if quoted or not isinstance(value, str) else value)
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
 def read(path, master):
     """(step number, {component: bytes}) of a state file for the system of ``master``; every
-    difference between the two systems named in one ConfigurationError."""
+    difference between the two systems named in one ConfigurationError, and before them every key
+    whose value is not of a state file's shape (the file may come from someone else)."""
     where = f"--from-state {path}"
     try:
         document = json.loads(Path(path).read_text(encoding="utf-8"))
     except OSError as error:
         raise ConfigurationError([f"{where}: {error.strerror or error}"]) from None
+    except UnicodeDecodeError as error:
+        raise ConfigurationError([f"{where}: not UTF-8 text ({error.reason} at byte {error.start})"]) from None
     except json.JSONDecodeError as error:
         raise ConfigurationError([f"{where}: not JSON ({error})"]) from None
+    except RecursionError:
+        raise ConfigurationError([f"{where}: not a state file: its JSON is nested too deep"]) from None
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise ConfigurationError([f"{where}: not a state file of crane-cosim (its format is "
-                                  f"{document.get('format') if isinstance(document, dict) else None!r}, "
+                                  f"{_excerpt(document.get('format') if isinstance(document, dict) else None)}, "
                                   f"expected {FORMAT!r}); it is written by crane-cosim run --save-state"])
-    saved, here = document.get("saved from", {}), describe(master)
+    problems = _shape_problems(document, where)
+    if problems:
+        raise ConfigurationError(problems)
+    saved, here = document["saved from"], describe(master)
     differences = []
     for key in ("system", "step", "connections", "signals"):
         if saved.get(key) != here[key]:
-            differences.append(f"{where}: the {key} differ: {saved.get(key)!r} in the file, {here[key]!r} here")
-    theirs = saved.get("components", {})
+            differences.append(f"{where}: the {key} differ: {_excerpt(saved.get(key))} in the file, "
+                               f"{here[key]!r} here")
+    theirs = saved["components"]
     for name in sorted(set(theirs) | set(here["components"])):
         if name not in here["components"] or name not in theirs:
-            differences.append(f"{where}: component {name} is {'only in the file' if name in theirs else 'not in it'}")
+            differences.append(f"{where}: component {shown(name)} is "
+                               f"{'only in the file' if name in theirs else 'not in it'}")
             continue
         for key in ("sha256", "fmi"):
             if theirs[name].get(key) != here["components"][name][key]:
-                differences.append(f"{where}: {name}'s FMU differs ({key} {theirs[name].get(key)} in the file, "
-                                   f"{here['components'][name][key]} here)")
+                differences.append(f"{where}: {name}'s FMU differs ({key} {_excerpt(theirs[name].get(key), quoted=False)} "
+                                   f"in the file, {here['components'][name][key]} here)")
         ours, recorded = here["components"][name]["parameters"], theirs[name].get("parameters", {})
         for parameter in sorted(set(ours) | set(recorded)):
             if ours.get(parameter) != recorded.get(parameter):
-                differences.append(f"{where}: {name}.{parameter} is {recorded.get(parameter)!r} in the file, "
-                                   f"{ours.get(parameter)!r} here")
+                differences.append(f"{where}: {name}.{shown(parameter)} is {_excerpt(recorded.get(parameter))} "
+                                   f"in the file, {ours.get(parameter)!r} here")
     if differences:
         raise ConfigurationError(differences)
-    k = document.get("step")
-    if not isinstance(k, int) or k < 0 or set(document.get("states", {})) != set(master.units):
-        raise ConfigurationError([f"{where}: the file has no step or not a state for every component"])
-    return k, {name: base64.b64decode(text) for name, text in document["states"].items()}
+    k, steps = document["step"], round(master.system.stop_time / master.system.step)
+    if k > steps or abs(document["time"] - k * master.system.step) > 1e-9 * max(1.0, abs(document["time"])):
+        raise ConfigurationError([f"{where}: step {k} at time {document['time']!r} s is not a communication point "
+                                  f"of this run (step k at k x {master.system.step:g} s, k from 0 to {steps})"])
+    if set(document["states"]) != set(master.units):
+        raise ConfigurationError([f"{where}: states: the file has states of "
+                                  f"{', '.join(map(shown, document['states'])) or 'no component'}, expected one of "
+                                  f"every component ({', '.join(master.units)})"])
+    return k, {name: base64.b64decode(text, validate=True) for name, text in document["states"].items()}
