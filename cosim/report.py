@@ -1,5 +1,6 @@
 """``crane-cosim report``: every paper scenario, the Table 1 style table, the paper's claims
 beside the measured figures, and figures in the style of the paper's Figs. 1-4 and 6-8."""
+import math
 import os
 import shutil
 import time
@@ -12,6 +13,7 @@ from . import scenario
 from .engine import recording
 from .paper import plots, project_fmus, runner
 from .system import ConfigurationError, read_document
+from .text import shown
 
 REPORT_DATA = Path(__file__).resolve().parent / "report.toml"
 ANIMATION_FPS = 10  # the report's animations: small enough for a README
@@ -33,10 +35,17 @@ def evaluate(claim, measured, results):
     """(measured text, holds) for one claim of report.toml."""
     if "swing_after" in claim:
         data = results[claim["scenario"]]
+        for key in ("swing_after", "swing_during"):
+            start, end = claim[key]
+            if not np.any((data["time"] >= start) & (data["time"] <= end)):  # the window is beyond the run
+                return f"no row of the run in {key} [{start:g}, {end:g}] s", False
         after, during = _swing(data, claim["swing_after"]), _swing(data, claim["swing_during"])
         return f"{after:.3f} deg after vs {during:.3f} deg during", after < claim["ratio_below"] * during
     names = list(measured) if claim["scenario"] == "*" else [claim["scenario"]]
     values = {name: measured[name][claim["metric"]] for name in names}
+    unmeasured = [name for name, value in values.items() if value is None]
+    if unmeasured:  # settling_time of a run that never settles
+        return f"{claim['metric']} not measured ({', '.join(unmeasured)})", False
     if "below_scenario" in claim:
         other = measured[claim["below_scenario"]][claim["metric"]]
         value = values[names[0]]
@@ -120,31 +129,162 @@ def animations(listed, out_dir, log):
     return lines
 
 
-def read_config(path=None):
-    """The report file at ``path`` (default the paper's, report.toml), its scenarios checked:
-    ``scenarios`` (default every simulated scenario) must hold every scenario a figure, an
-    animation, a row of Table 1 or a claim names."""
+#: the figures a report writes (Markdown links them as images) and its metrics, of cosim.paper.metrics
+FIGURE_FORMATS = (".png", ".svg", ".pdf")
+METRICS = ("x_f", "x_f_error", "theta_max_deg", "theta_res_deg", "F_a_max", "energy", "settling_time")
+
+
+def _number(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+#: what a value of a report file's key must be: (test, in words)
+_KINDS = {
+    "text": (lambda v: isinstance(v, str) and v != "", "a text"),
+    "names": (lambda v: isinstance(v, list) and v != [] and all(isinstance(n, str) for n in v),
+              "a list of scenario names"),
+    "number": (_number, "a finite number"),
+    "count": (lambda v: type(v) is int and v >= 1, "a whole number >= 1"),
+    "window": (lambda v: isinstance(v, list) and len(v) == 2 and all(map(_number, v)) and v[0] <= v[1],
+               "[start, end] in s"),
+    "fractions": (lambda v: isinstance(v, dict) and all(_number(f) and f >= 0 for f in v.values()),
+                  "a table of COMPONENT.PARAM = fraction"),
+}
+#: the keys of each entry of a section: key -> kind; None: any key (table_1 is checked apart)
+_ENTRIES = {
+    "figures": {"file": "text", "title": "text", "scenarios": "names"},
+    "animations": {"file": "text", "title": "text", "scenarios": "names"},
+    "claims": {"text": "text", "scenario": "text", "metric": "text", "below": "number", "above": "number",
+               "below_scenario": "text", "swing_after": "window", "swing_during": "window", "ratio_below": "number"},
+    "montecarlo": {"scenario": "text", "controllers": "names", "samples": "count", "uncertain": "fractions",
+                   "seed": "count", "swing_bound": "number"},
+    "tune": {"scenarios": "names", "params": "names", "constraints": "names", "max_evaluations": "count"},
+}
+_SWING = ("swing_after", "swing_during", "ratio_below")
+_COMPARED = ("below", "above", "below_scenario")
+
+
+def _entry_problems(where, entry, section, required):
+    """The problems of one entry (a table) of ``section``: not a table, a key missing of
+    ``required``, unknown or of the wrong kind; one line each."""
+    keys = _ENTRIES[section]
+    if not isinstance(entry, dict):
+        return [f"{where}: expected a table of {', '.join(keys)}, got {shown(repr(entry)):.80}"]
+    problems = [f"{where}: {shown(repr(key))} is not a key of {section} ({', '.join(keys)})"
+                for key in entry if key not in keys]
+    problems += [f"{where}: no {key!r}" for key in required if key not in entry]
+    for key, value in entry.items():
+        test, words = _KINDS.get(keys.get(key), (lambda v: True, ""))
+        if not test(value):
+            problems.append(f"{where}: {key} = {shown(repr(value)):.80} is not {words}")
+    return problems
+
+
+def _claim_problems(where, claim):
+    """A claim is a metric against a value or a scenario, or a swing after against during."""
+    if "swing_after" in claim or "ratio_below" in claim or "swing_during" in claim:
+        problems = _entry_problems(where, claim, "claims", ("text", "scenario", *_SWING))
+        problems += [f"{where}: {key!r} is not for a swing claim (swing_after, swing_during, ratio_below)"
+                     for key in ("metric", *_COMPARED) if key in claim]
+        if claim.get("scenario") == "*":
+            problems.append(f"{where}: a swing claim is of one scenario, not '*'")
+        return problems
+    problems = _entry_problems(where, claim, "claims", ("text", "scenario", "metric"))
+    compared = [key for key in _COMPARED if key in claim]
+    if len(compared) != 1:
+        problems.append(f"{where}: {'no comparison' if not compared else 'comparisons ' + ', '.join(compared)}; a "
+                        "claim compares its metric with one of below, above or below_scenario, or is a swing claim "
+                        "(swing_after, swing_during, ratio_below)")
+    if isinstance(claim.get("metric"), str) and claim["metric"] not in METRICS:
+        problems.append(f"{where}: metric {shown(repr(claim['metric']))} is not one of {', '.join(METRICS)}")
+    if claim.get("scenario") == "*" and "below_scenario" in claim:
+        problems.append(f"{where}: below_scenario compares one scenario with another, not '*'")
+    return problems
+
+
+def _file_problems(where, file, out_dir, formats):
+    """A figure's or an animation's ``file``: a relative path of ``formats`` that stays inside
+    ``out_dir`` (a report file from someone else must not write anywhere else)."""
+    if not isinstance(file, str) or not file:
+        return []  # said by _entry_problems
+    path = Path(file)
+    if path.suffix.lower() not in formats:
+        return [f"{where}: file {shown(repr(file))} is not {' or '.join(formats)}"]
+    if path.is_absolute() or ".." in path.parts or file.startswith("~"):
+        return [f"{where}: file {shown(repr(file))} must be a path relative to the report's folder (--out), "
+                "without '..'"]
+    if out_dir is not None:
+        inside = Path(out_dir).resolve()
+        if not (inside / path).resolve().is_relative_to(inside):  # a link inside --out that leads outside
+            return [f"{where}: file {shown(repr(file))} leads outside the report's folder {inside}"]
+    return []
+
+
+def read_config(path=None, out_dir=None):
+    """The report file at ``path`` (default the paper's, report.toml), checked before anything
+    runs: every section's entries of the keys and kinds a report uses, each figure's and
+    animation's file a relative path inside ``out_dir`` (the report's folder), and ``scenarios``
+    (default every simulated scenario) holding every scenario a figure, an animation, a row of
+    Table 1 or a claim names. Every problem is one line of one ConfigurationError."""
     path = Path(path) if path is not None else REPORT_DATA
     data = read_document(path, "report file", tomllib.loads, tomllib.TOMLDecodeError, "TOML")
-    problems = [f"{path}: {key!r} is not a section of a report file ({', '.join(SECTIONS)})"
+    problems = [f"{path}: {shown(repr(key))} is not a section of a report file ({', '.join(SECTIONS)})"
                 for key in data if key not in SECTIONS]
     simulated = [name for name in scenario.names() if not scenario.load(name).annotations.get("hardware")]
     names = data.setdefault("scenarios", simulated)
+    if not _KINDS["names"][0](names):
+        problems.append(f"{path}: 'scenarios' = {shown(repr(names)):.80} is not a list of scenario names")
+        names = data["scenarios"] = []
     for key in ("figures", "animations", "claims"):
         data.setdefault(key, [])
+        if not isinstance(data[key], list):
+            problems.append(f"{path}: {key!r} must be a list of tables ([[{key}]]), got {shown(repr(data[key])):.80}")
+            data[key] = []
+    for key, formats in (("figures", FIGURE_FORMATS), ("animations", animate_formats())):
+        for number, entry in enumerate(data[key], start=1):
+            where = f"{path}: {key}[{number}]"
+            problems += _entry_problems(where, entry, key, ("file", "title", "scenarios"))
+            problems += _file_problems(where, entry.get("file") if isinstance(entry, dict) else None, out_dir,
+                                       formats)
+    for number, claim in enumerate(data["claims"], start=1):
+        where = f"{path}: claims[{number}]"
+        problems += _claim_problems(where, claim) if isinstance(claim, dict) else \
+            _entry_problems(where, claim, "claims", ())
     data.setdefault("table_1", {})
+    if not isinstance(data["table_1"], dict):
+        problems.append(f"{path}: 'table_1' must be a table of scenario -> the paper's values")
+        data["table_1"] = {}
+    for name, paper in data["table_1"].items():
+        keys = [key for key, _, _ in COLUMNS[:5]]
+        if not isinstance(paper, dict) or not all(key in keys and _number(v) for key, v in paper.items()):
+            problems.append(f"{path}: table_1.{shown(name)} must be a table of {', '.join(keys)} = numbers")
+    if "studies" in data:
+        studied = data["studies"]
+        if not isinstance(studied, dict) or set(studied) != {"montecarlo", "tune"}:
+            problems.append(f"{path}: 'studies' must be the tables studies.montecarlo and studies.tune")
+        else:
+            for key in ("montecarlo", "tune"):
+                problems += _entry_problems(f"{path}: studies.{key}", studied[key], key, tuple(_ENTRIES[key]))
     named = {("scenario", n) for n in names}
-    wanted = [(f"figure {f.get('file')!r}", n) for f in data["figures"] + data["animations"] for n in f.get("scenarios", [])]
+    # the scenarios named by the entries of a report's shape (the others are said above)
+    drawn = [f for f in data["figures"] + data["animations"] if isinstance(f, dict) and _KINDS["names"][0](f.get("scenarios"))]
+    wanted = [(f"figure {f.get('file')!r}", n) for f in drawn for n in f["scenarios"]]
     wanted += [("Table 1", n) for n in data["table_1"]]
-    wanted += [(f"claim {c.get('text')!r}", n) for c in data["claims"] for n in (c.get("scenario"), c.get("below_scenario"))
-               if n not in (None, "*")]
-    problems += [f"{path}: {what} needs the scenario {n!r}, which 'scenarios' does not run" for what, n in wanted
-                 if ("scenario", n) not in named]
-    problems += [f"{path}: 'scenarios': {n!r} is not a simulated scenario ({', '.join(simulated)})" for n in names
-                 if n not in simulated]
+    wanted += [(f"claim {c.get('text')!r}", n) for c in data["claims"] if isinstance(c, dict)
+               for n in (c.get("scenario"), c.get("below_scenario")) if isinstance(n, str) and n != "*"]
+    problems += [f"{path}: {shown(what)} needs the scenario {shown(repr(n))}, which 'scenarios' does not run"
+                 for what, n in wanted if ("scenario", n) not in named]
+    problems += [f"{path}: 'scenarios': {shown(repr(n))} is not a simulated scenario ({', '.join(simulated)})"
+                 for n in names if n not in simulated]
     if problems:
         raise ConfigurationError(problems)
     return data
+
+
+def animate_formats():
+    """The animation files ``crane-cosim animate`` writes (cosim.view.animate, imported on use)."""
+    from .view.animate import FORMATS
+    return FORMATS
 
 
 def report(out_dir, log=print, config=None):
@@ -152,7 +292,7 @@ def report(out_dir, log=print, config=None):
     shipped simulated scenario) into ``out_dir/runs`` and write ``out_dir/report.md`` with its
     figures; returns (measured metrics by scenario, [(claim, measured text, holds)])."""
     out_dir = Path(out_dir)
-    data = read_config(config)
+    data = read_config(config, out_dir)
     names = data["scenarios"]
     measured, results, systems = {}, {}, {}
     started = time.monotonic()
@@ -195,7 +335,7 @@ def report(out_dir, log=print, config=None):
               "| scenario | source | " + " | ".join(title for _, title, _ in COLUMNS[:5]) + " |",
               "|---|---|" + "---|" * 5]
     for name, paper in data["table_1"].items():
-        lines.append(f"| {name} | paper (hardware) | " + " | ".join(_cell(paper[key], fmt) for key, _, fmt in COLUMNS[:5]) + " |")
+        lines.append(f"| {name} | paper (hardware) | " + " | ".join(_cell(paper.get(key), fmt) for key, _, fmt in COLUMNS[:5]) + " |")
         lines.append(f"| {name} | this simulation | " + " | ".join(_cell(measured[name][key], fmt) for key, _, fmt in COLUMNS[:5]) + " |")
     lines += ["", "## The paper's claims", "", "| claim | measured | holds |", "|---|---|---|"]
     for claim, text, holds in claims:
