@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .engine.master import Master
 from .system import ConfigurationError, read_document
+from .text import shown
 
 
 @dataclass(frozen=True)
@@ -40,22 +41,29 @@ class Mapping:
         return self.ports.get(ours) or self.parameters.get(ours) or Target(ours)
 
 
+def _quoted(value, width=80):
+    """A value of a map file in a message: its repr, control characters escaped, cut to ``width``."""
+    text = shown(repr(value))
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
 def _target(where, value):
     if isinstance(value, str) and value:
         return Target(value)
     if isinstance(value, dict) and isinstance(value.get("name"), str) and value["name"]:
         unknown = set(value) - {"name", "factor", "offset"}
         if unknown:
-            raise ConfigurationError([f"{where}: unknown keys {sorted(unknown)}; allowed are name, factor, offset"])
+            raise ConfigurationError([f"{where}: unknown keys {shown(sorted(unknown))}; allowed are name, factor, "
+                                      "offset"])
         factor, offset = value.get("factor", 1.0), value.get("offset", 0.0)
         for key, number in (("factor", factor), ("offset", offset)):
             # abs() <= the largest float: finite, and an integer a float can hold (10**309 cannot)
             if isinstance(number, bool) or not isinstance(number, (int, float)) or not abs(number) <= sys.float_info.max:
-                raise ConfigurationError([f"{where}: {key} must be a finite number, got {number!r}"])
+                raise ConfigurationError([f"{where}: {key} must be a finite number, got {_quoted(number)}"])
         if factor == 0:
             raise ConfigurationError([f"{where}: factor must not be 0"])
         return Target(value["name"], float(factor), float(offset))
-    raise ConfigurationError([f"{where}: expected a name or {{\"name\", \"factor\", \"offset\"}}, got {value!r}"])
+    raise ConfigurationError([f"{where}: expected a name or {{\"name\", \"factor\", \"offset\"}}, got {_quoted(value)}"])
 
 
 def load(path):
@@ -66,8 +74,8 @@ def load(path):
 
 def from_data(data, where="map"):
     if not isinstance(data, dict):
-        raise ConfigurationError([f"{where}: the map must be a JSON object"])
-    problems = [f"{where}: unknown key {key!r}; the keys are ports, parameters, ignore"
+        raise ConfigurationError([f"{where}: the map must be a JSON object, got {_quoted(data)}"])
+    problems = [f"{where}: unknown key {shown(repr(key))}; the keys are ports, parameters, ignore"
                 for key in data if key not in ("ports", "parameters", "ignore")]
     tables = {}
     for key in ("ports", "parameters"):
@@ -78,7 +86,7 @@ def from_data(data, where="map"):
         tables[key] = {}
         for ours, theirs in table.items():
             try:
-                tables[key][ours] = _target(f"{where}: {key}.{ours}", theirs)
+                tables[key][ours] = _target(f"{where}: {key}.{shown(ours)}", theirs)
             except ConfigurationError as error:
                 problems.extend(error.problems)
     ignore = data.get("ignore", [])
