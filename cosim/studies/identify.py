@@ -7,6 +7,7 @@ simulated cart position and swing angle follow the recorded ones, each scaled by
 The result, ``identified.json``, is what ``crane-cosim run --set-file`` and ``crane-testbed
 --set-file`` take. docs/model.md, section "Identifying the plant", says what it can tell.
 """
+import array
 import csv
 import hashlib
 import json
@@ -17,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import limits
 from ..engine.master import Master, StepFailure
 from ..system import Component, ConfigurationError, Signal, System, parse_value
+from ..text import shown
 
 #: our names of the recording's columns, and the names looked for when --columns does not say
 COLUMNS = {"time": ("time", "t"), "F_a": ("controller.F_a", "plant.F_a", "F_a"), "x": ("plant.x", "x"),
@@ -93,37 +96,16 @@ def read_recording(path, columns=None, step=0.005, resample=None):
     path = Path(path)
     if not path.is_file():
         raise ConfigurationError([f"recording {path}: the file does not exist"])
-    with open(path, newline="") as file:
-        reader = csv.reader(file)
-        header = next(reader, None)
-        rows = [row for row in reader if row]
-    if not header:
-        raise ConfigurationError([f"recording {path}: the file is empty; it needs a header of column names"])
-    found, problems = {}, []
-    for ours, candidates in COLUMNS.items():
-        wanted = (columns or {}).get(ours)
-        names = (wanted,) if wanted else candidates
-        match = next((name for name in names if name in header), None)
-        if match is None:
-            what = f"column {wanted!r} (--columns {ours}={wanted})" if wanted else \
-                f"{ours} column ({' or '.join(map(repr, candidates))}; name another with --columns {ours}=COLUMN)"
-            problems.append(f"recording {path}: no {what}; its columns are {', '.join(header)}")
-        found[ours] = match
-    if problems:
-        raise ConfigurationError(problems)
-    data = {}
-    for ours, column in found.items():
-        index = header.index(column)
-        try:
-            values = np.array([float(row[index]) for row in rows])
-        except (ValueError, IndexError) as error:
-            raise ConfigurationError([f"recording {path}: column {column!r} ({ours}) has a value that is not a "
-                                      f"number: {error}"]) from None
-        if not np.all(np.isfinite(values)):
-            bad = int(np.argmax(~np.isfinite(values)))
-            raise ConfigurationError([f"recording {path}: column {column!r} ({ours}) is {values[bad]} at row "
-                                      f"{bad + 2}; every value must be finite"])
-        data[ours] = values
+    where = f"recording {path}"
+    try:
+        with open(path, newline="", encoding="utf-8") as file:
+            found, data = _columns(where, file, columns)
+    except UnicodeDecodeError as error:
+        raise ConfigurationError([f"{where}: not UTF-8 text ({error.reason} at byte {error.start})"]) from None
+    except csv.Error as error:  # a NUL byte, a field beyond csv's field size limit
+        raise ConfigurationError([f"{where}: not a CSV file the reader takes: {error}"]) from None
+    except OSError as error:
+        raise ConfigurationError([f"{where}: cannot be read: {error.strerror or error}"]) from None
     time = data["time"]
     if len(time) < 2:
         raise ConfigurationError([f"recording {path}: {len(time)} row(s); a recording needs at least two"])
@@ -133,6 +115,10 @@ def read_recording(path, columns=None, step=0.005, resample=None):
         raise ConfigurationError([f"recording {path}: the time does not increase at row {bad + 3} "
                                   f"({time[bad]:.9g} s, then {time[bad + 1]:.9g} s)"])
     time = time - time[0]
+    # one evaluation simulates the whole recording: its steps are refused before any array of them
+    # (a resampled grid) is made and before the plant runs
+    limits.check("evaluation-steps", math.ceil(time[-1] / step - 1e-9),
+                 f"{where} ({time[-1]:g} s at the plant's step {step:g} s, --step)")
     if resample is not None:
         _check_multiple(f"--resample {resample:g}", resample, step)
         grid = np.arange(0.0, time[-1] + resample * 1e-9, resample)
@@ -149,8 +135,64 @@ def read_recording(path, columns=None, step=0.005, resample=None):
                                       "recorded force must be held over whole steps. Resample it to a multiple "
                                       f"of {step:g} s with --resample DT (e.g. --resample {step:g})"])
         time = np.arange(len(time)) * dt
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    with open(path, "rb") as file:
+        digest = hashlib.file_digest(file, "sha256").hexdigest()  # in chunks: the file may be large
     return Recording(path, time, data["F_a"], {name: data[name] for name, _ in MEASURED}, digest, found, resample)
+
+
+def _lines(where, file):
+    """The lines of ``file``, each refused beyond 1,000 characters a column of the limit
+    csv-columns: a line is parsed whole, so a file of one endless line is refused as it streams."""
+    longest = 1000 * limits.value("csv-columns")
+    while line := file.readline(longest + 1):
+        if len(line) > longest:
+            raise ConfigurationError([f"{where}: a line is longer than {longest:,} characters (1,000 a column of the "
+                                      f"limit csv-columns = {limits.value('csv-columns'):,}); if you trust the file, "
+                                      "raise it: crane-cosim --limit csv-columns=N"])
+        yield line
+
+
+def _columns(where, file, columns):
+    """({our name: the file's column}, {our name: array of floats}) of the CSV text ``file``, read
+    row by row: the header's columns and the rows counted against the limits csv-columns and
+    csv-rows as they come, only the four columns kept."""
+    reader = csv.reader(_lines(where, file))
+    header = next(reader, None)
+    if not header:
+        raise ConfigurationError([f"{where}: the file is empty; it needs a header of column names"])
+    limits.check("csv-columns", len(header), where)
+    found, problems = {}, []
+    for ours, candidates in COLUMNS.items():
+        wanted = (columns or {}).get(ours)
+        names = (wanted,) if wanted else candidates
+        match = next((name for name in names if name in header), None)
+        if match is None:
+            what = f"column {wanted!r} (--columns {ours}={wanted})" if wanted else \
+                f"{ours} column ({' or '.join(map(repr, candidates))}; name another with --columns {ours}=COLUMN)"
+            listed = shown(", ".join(header))
+            problems.append(f"{where}: no {shown(what)}; its columns are "
+                            f"{listed if len(listed) <= 200 else listed[:197] + '...'}")
+        found[ours] = match
+    if problems:
+        raise ConfigurationError(problems)
+    indices = {ours: header.index(column) for ours, column in found.items()}
+    data = {ours: array.array("d") for ours in found}
+    most_rows, most_columns = limits.value("csv-rows"), limits.value("csv-columns")  # once, not at every row
+    for count, row in enumerate(filter(None, reader), start=1):
+        if count > most_rows or len(row) > most_columns:  # refused at the first row beyond, the rest unread
+            limits.check("csv-rows", count, where)
+            limits.check("csv-columns", len(row), f"{where}, row {count + 1}")
+        for ours, index in indices.items():
+            try:
+                data[ours].append(float(row[index]))
+            except (ValueError, IndexError):
+                text = shown(repr(row[index]))[:40] if index < len(row) else "missing"
+                raise ConfigurationError([f"{where}: column {shown(repr(found[ours]))} ({ours}) has a value that is "
+                                          f"not a number: {text} at row {count + 1}"]) from None
+            if not math.isfinite(data[ours][-1]):
+                raise ConfigurationError([f"{where}: column {shown(repr(found[ours]))} ({ours}) is "
+                                          f"{data[ours][-1]} at row {count + 1}; every value must be finite"])
+    return found, {ours: np.frombuffer(values, dtype=float) if values else np.zeros(0) for ours, values in data.items()}
 
 
 def _is_multiple(value, step):
