@@ -227,7 +227,12 @@ def read_config(path=None, out_dir=None):
     (default every simulated scenario) holding every scenario a figure, an animation, a row of
     Table 1 or a claim names. Every problem is one line of one ConfigurationError."""
     path = Path(path) if path is not None else REPORT_DATA
-    data = read_document(path, "report file", tomllib.loads, tomllib.TOMLDecodeError, "TOML")
+    return config_from_data(read_document(path, "report file", tomllib.loads, tomllib.TOMLDecodeError, "TOML"), path,
+                            out_dir)
+
+
+def config_from_data(data, path, out_dir=None):
+    """``read_config`` of the parsed ``data`` of the report file ``path`` (a name in messages)."""
     problems = [f"{path}: {shown(repr(key))} is not a section of a report file ({', '.join(SECTIONS)})"
                 for key in data if key not in SECTIONS]
     simulated = [name for name in scenario.names() if not scenario.load(name).annotations.get("hardware")]
@@ -307,6 +312,7 @@ def report(out_dir, log=print, config=None):
             f"energy {m['energy']:8.2f} N² s  ({time.monotonic() - started:.0f} s)")
     for figure in data["figures"]:
         runs = [(name, results[name]) for name in figure["scenarios"]]
+        (out_dir / figure["file"]).parent.mkdir(parents=True, exist_ok=True)  # a folder of --out (read_config)
         plots.overlay(runs, systems[figure["scenarios"][0]].annotations["metrics"], figure["title"], out_dir / figure["file"])
     claims = [(claim, *evaluate(claim, measured, results)) for claim in data["claims"]]
 
