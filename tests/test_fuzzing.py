@@ -1,6 +1,7 @@
-"""Fuzzing (hypothesis) of the three parsers that read outside input: map files
-(``cosim.swap.from_data`` and ``load``), SSP files (``cosim.ssp.read``: the .ssd XML and the
-.ssp archive), testbed datagrams (``testbed.protocol.decode``), and the two receivers of the
+"""Fuzzing (hypothesis) of the parsers that read outside input: map files
+(``cosim.swap.from_data`` and ``load``), state files (``cosim.engine.states.read``), report
+configs (``cosim.report.config_from_data`` and ``read_config``), SSP files (``cosim.ssp.read``:
+the .ssd XML and the .ssp archive), testbed datagrams (``testbed.protocol.decode``), and the two receivers of the
 testbed protocol, fed random and mutated datagrams by the hundred thousand.
 
 Each must return a valid result or refuse with its own exception, whose message says where the
@@ -12,6 +13,7 @@ datagrams), so that they reach the checks deep inside, which random bytes rarely
 ``test_inputs_found_by_fuzzing_are_refused`` keeps the smallest failing inputs found so far.
 The example counts keep the whole file within about 20 s on two cores, shrinking included.
 """
+import base64
 import contextlib
 import copy
 import hashlib
@@ -35,7 +37,7 @@ import pytest
 from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
-from cosim import scenario, ssp, swap
+from cosim import report, scenario, ssp, swap
 from cosim.system import Component, ConfigurationError, Connection, Signal, System
 from cosim.engine.transformations import Hop
 from testbed import protocol
@@ -227,6 +229,121 @@ def test_any_scenario_document_is_read_or_refused_naming_the_file(work, data):
         assert_names_where(error, "fuzz.toml")
     else:
         assert result.components and all(isinstance(c.source, str) for c in result.components.values())
+
+
+# --- state files and report configs -----------------------------------------------------------
+@st.composite
+def mutated_documents(draw, document, values, max_edits=3):
+    """``document`` (JSON or TOML data) with a few values deep inside replaced by ``values`` or
+    deleted: shaped like the real one, so that the checks past the first are met."""
+    document = copy.deepcopy(document)
+    for _ in range(draw(st.integers(1, max_edits))):
+        node = document
+        while isinstance(node, (dict, list)) and node:
+            key = draw(st.sampled_from(list(node) if isinstance(node, dict) else range(len(node))))
+            if isinstance(node[key], (dict, list)) and node[key] and draw(st.booleans()):
+                node = node[key]  # deeper
+                continue
+            if draw(st.integers(0, 4)) == 0:
+                del node[key]
+            else:
+                node[key] = draw(values)
+            break
+    return document
+
+
+def _state_master(work):
+    """What ``cosim.engine.states.read`` asks of a master, for E1 without FMUs: the system, the
+    units (their files, for the SHA-256, and FMI versions) and the connections."""
+    from types import SimpleNamespace as Plain
+    fmu = work / "unit.fmu"
+    fmu.write_bytes(b"an FMU's bytes")
+    components = {"plant": Component("plant", "CranePlant", {"M": 6.5}),
+                  "controller": Component("controller", "CraneController", {"k_p": 3.0})}
+    system = System("e1", components, signals=[Signal("x_d", "constant", {"value": 0.6}, ["controller.x_d"])],
+                    stop_time=20.0, step=0.005)
+    units = {name: Plain(path=fmu, description=Plain(fmiVersion="2.0")) for name in components}
+    return Plain(system=system, units=units, connections=[Connection("plant", "x", "controller", "x")])
+
+
+state_values = json_values | st.sampled_from(["AAAA", "!!", "2.0", "e1", 200, -1, 10 ** 9, 1.0])
+
+
+@settings(FUZZ, max_examples=300)
+@given(data=st.data())
+def test_any_state_file_is_read_or_refused_naming_the_file(work, data):
+    """A state file of any shape (keys of the real one replaced or deleted, or its bytes damaged)
+    is (step, {component: bytes}) for the master, or a ConfigurationError whose every problem names
+    the file, never another exception."""
+    from cosim.engine import states
+    master = _state_master(work)
+    valid = {"format": states.FORMAT, "saved from": states.describe(master), "step": 200, "time": 1.0,
+             "states": {name: base64.b64encode(b"a state").decode() for name in master.units}}
+    path = work / "fuzz.state"
+    if data.draw(st.booleans()):
+        path.write_text(json.dumps(data.draw(mutated_documents(valid, state_values))))
+    else:
+        path.write_bytes(data.draw(mutated_bytes(json.dumps(valid).encode(), max_edits=6)))
+    result, error = outcome(lambda: states.read(path, master), ConfigurationError)
+    if error is not None:
+        assert_names_where(error, f"--from-state {path}")
+    else:
+        k, serialized = result
+        assert type(k) is int and 0 <= k <= 4000 and set(serialized) == set(master.units)
+        assert all(isinstance(value, bytes) for value in serialized.values())
+
+
+REPORT_CONFIG = {
+    "scenarios": ["e1-proposed", "e1-energy"],
+    "figures": [{"file": "e1.png", "title": "E1", "scenarios": ["e1-proposed", "e1-energy"]}],
+    "animations": [{"file": "e1.gif", "title": "E1", "scenarios": ["e1-proposed"]}],
+    "table_1": {"e1-proposed": {"x_f": 0.597, "theta_max_deg": 2.91}},
+    "claims": [{"text": "less swing", "scenario": "e1-proposed", "metric": "theta_max_deg",
+                "below_scenario": "e1-energy"},
+               {"text": "on target", "scenario": "*", "metric": "x_f_error", "below": 0.01},
+               {"text": "dies out", "scenario": "e1-proposed", "swing_after": [19.0, 20.0],
+                "swing_during": [0.0, 18.0], "ratio_below": 0.25}],
+    "studies": {"montecarlo": {"scenario": "e1-proposed", "controllers": ["e1-proposed"], "samples": 4,
+                               "uncertain": {"plant.m": 0.2}, "seed": 1, "swing_bound": 5.0},
+                "tune": {"scenarios": ["e1-proposed"], "params": ["controller.k_p"], "constraints": ["F_a_max<=20"],
+                         "max_evaluations": 3}},
+}
+#: files a report config from someone else may name: outside --out, through its link, or inside
+report_files = st.sampled_from(["../e1.png", "/tmp/e1.png", "a/../../e1.png", "link/e1.png", "~/e1.png", "sub/e1.png",
+                                "e1.svg", "e1.mp4", "e1", "."])
+report_values = toml_values | report_files | st.sampled_from(["e1-proposed", "*", "x_f", "settling_time"])
+
+
+@settings(FUZZ, max_examples=150)
+@given(data=st.data())
+def test_any_report_config_is_read_or_refused_naming_the_file(work, data):
+    """A report config of any shape is the config, its every figure and animation inside --out, or
+    a ConfigurationError whose every problem names the file, never another exception."""
+    from cosim import report
+    out = work / "report-out"
+    if not out.exists():
+        out.mkdir()
+        (out / "link").symlink_to(work)  # a link inside --out that leads out of it
+    config = data.draw(mutated_documents(REPORT_CONFIG, report_values) | st.dictionaries(toml_keys, toml_values,
+                                                                                         max_size=4))
+    result, error = outcome(lambda: report.config_from_data(config, "fuzz-report.toml", out), ConfigurationError)
+    if error is not None:
+        assert_names_where(error, "fuzz-report.toml")
+        return
+    for entry in result["figures"] + result["animations"]:
+        assert (out / entry["file"]).resolve().is_relative_to(out.resolve()), entry
+    for claim in result["claims"]:
+        assert claim.get("metric") in report.METRICS or "swing_after" in claim, claim
+
+
+@settings(FUZZ, max_examples=100)
+@given(mutated_bytes(report.REPORT_DATA.read_bytes(), max_edits=6))
+def test_any_report_file_is_read_or_refused_naming_the_file(work, content):
+    path = work / "fuzz-report.toml"
+    path.write_bytes(content)
+    result, error = outcome(lambda: report.read_config(path, work / "report-out"), ConfigurationError)
+    if error is not None:
+        assert_names_where(error, str(path))
 
 
 # --- SSP -------------------------------------------------------------------------------------
