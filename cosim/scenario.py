@@ -15,6 +15,7 @@ from pathlib import Path
 
 from . import limits
 from .system import Component, ConfigurationError, Connection, Signal, System, read_document
+from .text import shown
 
 #: the paper's scenarios: data of the paper's layer (cosim/paper/), read here by name
 SCENARIOS = Path(__file__).resolve().parent / "paper" / "scenarios"
@@ -248,18 +249,26 @@ def assignments(path, where=None):
         document = json.loads(path.read_text(encoding="utf-8"))
     except OSError as error:
         raise ConfigurationError([f"{where}: {error.strerror or error}"]) from None
-    except json.JSONDecodeError as error:
-        raise ConfigurationError([f"{where}: not JSON ({error})"]) from None
+    except UnicodeDecodeError as error:
+        raise ConfigurationError([f"{where}: not UTF-8 text ({error})"]) from None
+    except RecursionError:
+        raise ConfigurationError([f"{where}: not JSON: nested too deeply"]) from None
+    except ValueError as error:  # malformed JSON, or an integer beyond Python's 4300 digits
+        raise ConfigurationError([f"{where}: not JSON ({shown(error)[:200]})"]) from None
     parameters = document.get("parameters") if isinstance(document, dict) else None
     if not isinstance(parameters, dict) or not parameters:
         raise ConfigurationError([f"{where}: no 'parameters' object of name: value; it is written by "
                                   "crane-cosim identify"])
     if document.get("converged") is False:
-        raise ConfigurationError([f"{where}: its fit did not converge ({document.get('message', '')}); "
+        raise ConfigurationError([f"{where}: its fit did not converge ({shown(document.get('message', ''))[:200]}); "
                                   "identify again before using its values"])
     texts = []
     for name, value in parameters.items():
+        component, dot, variable = name.partition(".")
+        if not (component and dot and variable) or any(c in name for c in "=,"):
+            raise ConfigurationError([f"{where}: {shown(repr(name))[:100]}: a parameter's name is COMPONENT.PARAMETER"])
         if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-            raise ConfigurationError([f"{where}: {name} = {value!r}; a parameter's value is a finite number"])
+            raise ConfigurationError([f"{where}: {shown(name)} = {shown(repr(value))[:100]}; a parameter's value is a "
+                                      "finite number"])
         texts.append(f"{name}={value!r}")
     return texts

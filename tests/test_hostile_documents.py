@@ -94,8 +94,6 @@ def test_an_fmu_state_of_a_value_of_the_wrong_type_is_refused_by_the_fmu(saved, 
     assert 'fmi2SetFMUstate: the FMU state gives M (a Real) the value "6.5", which is not a float' in done.stderr
 
 
-@pytest.mark.xfail(reason="cosim/ssp/carried.py _fold_block and cosim/engine/signals.py _function_signal take "
-                   "dict() of any 'arguments'; the annotation check in cosim/ssp/reading.py is to refuse it")
 def test_an_ssp_signal_whose_arguments_are_a_text_is_refused(tmp_path):
     import re
     import zipfile
@@ -236,8 +234,6 @@ def test_a_malformed_map_file_is_one_line_without_a_traceback(saved, tmp_path, c
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.xfail(reason="cosim/scenario.py assignments (the lead's) reads with json.loads alone: not UTF-8, "
-                   "nesting and 5000-digit integers escape as UnicodeDecodeError, RecursionError, ValueError")
 @pytest.mark.parametrize("content", [b"\xff\xfe", b'{"parameters": {"plant.M": 1%s}}' % (b"0" * 5000)])
 def test_a_malformed_set_file_is_one_line_without_a_traceback(tmp_path, content):
     path = tmp_path / "identified.json"

@@ -123,7 +123,12 @@ def _settings(text, where, element, problems, folder):
             # only the project's own trajectories
             problems.error(where, element, f"the {ANNOTATION} annotation: signal {name!r} calls "
                            f"{spec.get('function')!r}; a system file may only call functions of "
-                           f"{TRUSTED_FUNCTIONS.rstrip(':')} (scenario files may call any)")
+                           f"{TRUSTED_FUNCTIONS.rstrip(':')} (a scenario file may also call the functions "
+                           "installed packages register: docs/security.md)")
+            del signals[name]
+        elif spec.get("kind") == "function" and not isinstance(spec.get("arguments", {}), dict):
+            problems.error(where, element, f"the {ANNOTATION} annotation: signal {name!r}: 'arguments' must be an "
+                           f"object of the function's keyword arguments; got {shown_text(repr(spec['arguments']))[:80]}")
             del signals[name]
         elif spec.get("kind") == "csv":
             path, why = bindings.inside(folder, spec.get("file"))

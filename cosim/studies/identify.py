@@ -425,10 +425,8 @@ def write(result, curves, problem, out):
 
 def plot(recording, curves, result, path):
     """Recorded against simulated x and theta, with the start values and the identified ones."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    figure, axes = plt.subplots(len(MEASURED), 1, figsize=(9, 6), sharex=True)
+    from ..paper import plots
+    figure, axes = plots.subplots(len(MEASURED), 1, figsize=(9, 6), sharex=True)
     shown = {"x": (1.0, "x [m]"), "theta": (180 / math.pi, "theta [deg]")}
     for axis, (name, _) in zip(axes, MEASURED):
         factor, label = shown[name]
@@ -445,7 +443,6 @@ def plot(recording, curves, result, path):
     axes[0].set_title(f"identified {fitted}", fontsize=10)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
-    plt.close(figure)
 
 
 def summary(result):
