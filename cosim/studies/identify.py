@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import limits
 from ..engine.master import Master, StepFailure
+from ..paper import plots
 from ..system import Component, ConfigurationError, Signal, System, parse_value
 from ..text import shown
 
@@ -425,7 +426,6 @@ def write(result, curves, problem, out):
 
 def plot(recording, curves, result, path):
     """Recorded against simulated x and theta, with the start values and the identified ones."""
-    from ..paper import plots
     figure, axes = plots.subplots(len(MEASURED), 1, figsize=(9, 6), sharex=True)
     shown = {"x": (1.0, "x [m]"), "theta": (180 / math.pi, "theta [deg]")}
     for axis, (name, _) in zip(axes, MEASURED):
