@@ -2,10 +2,20 @@
  * SHA-256 as FIPS 180-4 defines it (section 6.2): the message is padded with a one bit, zeros
  * and its length in bits as a 64-bit big-endian number to a multiple of 512 bits, and each
  * 512-bit block is compressed into the eight-word hash.
+ *
+ * On an x86 processor with the SHA extensions (Intel since Goldmont and Ice Lake, AMD since Zen)
+ * the blocks are compressed with them, about seven times as fast: a self-contained FMU hashes
+ * its 11 MB of packed files at every first instantiation in a process.
  */
 #include "sha256.h"
 
 #include <string.h>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <cpuid.h>
+#include <immintrin.h>
+#define SHA256_X86 1
+#endif
 
 /* The first 32 bits of the fractional parts of the cube roots of the first 64 primes (4.2.2). */
 static const uint32_t K[64] = {
@@ -63,6 +73,59 @@ static void compress(uint32_t state[8], const unsigned char block[64]) {
     state[7] += h;
 }
 
+#ifdef SHA256_X86
+/* Whether the processor has the SHA extensions and the SSSE3 and SSE4.1 the rounds use beside them. */
+static int hasShaExtensions(void) {
+    unsigned a, b, c, d;
+    if (!__get_cpuid(1, &a, &b, &c, &d) || !(c & bit_SSSE3) || !(c & bit_SSE4_1)) return 0;
+    return __get_cpuid_count(7, 0, &a, &b, &c, &d) && (b & bit_SHA);
+}
+
+/* ``blocks`` blocks of 64 bytes compressed with SHA256RNDS2, SHA256MSG1 and SHA256MSG2. The
+   instructions keep the state as the words ABEF and CDGH, and take a message word plus its
+   round constant, four rounds to a vector. */
+__attribute__((target("sha,ssse3,sse4.1")))
+static void compressWithShaExtensions(uint32_t state[8], const unsigned char *data, size_t blocks) {
+    const __m128i bigEndian = _mm_set_epi64x(0x0c0d0e0f08090a0bULL, 0x0405060700010203ULL);
+    __m128i dcba = _mm_shuffle_epi32(_mm_loadu_si128((const __m128i *)&state[0]), 0xB1); /* CDAB */
+    __m128i efgh = _mm_shuffle_epi32(_mm_loadu_si128((const __m128i *)&state[4]), 0x1B); /* EFGH */
+    __m128i abef = _mm_alignr_epi8(dcba, efgh, 8);
+    __m128i cdgh = _mm_blend_epi16(efgh, dcba, 0xF0);
+    for (; blocks > 0; blocks--, data += 64) {
+        __m128i savedAbef = abef, savedCdgh = cdgh, w[4];
+        for (int i = 0; i < 4; i++)
+            w[i] = _mm_shuffle_epi8(_mm_loadu_si128((const __m128i *)(data + 16 * i)), bigEndian);
+        for (int group = 0; group < 16; group++) {
+            __m128i message = _mm_add_epi32(w[group & 3], _mm_loadu_si128((const __m128i *)&K[4 * group]));
+            cdgh = _mm_sha256rnds2_epu32(cdgh, abef, message);
+            abef = _mm_sha256rnds2_epu32(abef, cdgh, _mm_shuffle_epi32(message, 0x0E));
+            if (group < 12) { /* the words of group + 4, in the slot of the words just used */
+                __m128i minus7 = _mm_alignr_epi8(w[(group + 3) & 3], w[(group + 2) & 3], 4);
+                __m128i partial = _mm_add_epi32(_mm_sha256msg1_epu32(w[group & 3], w[(group + 1) & 3]), minus7);
+                w[group & 3] = _mm_sha256msg2_epu32(partial, w[(group + 3) & 3]);
+            }
+        }
+        abef = _mm_add_epi32(abef, savedAbef);
+        cdgh = _mm_add_epi32(cdgh, savedCdgh);
+    }
+    __m128i feba = _mm_shuffle_epi32(abef, 0x1B);
+    __m128i dchg = _mm_shuffle_epi32(cdgh, 0xB1);
+    _mm_storeu_si128((__m128i *)&state[0], _mm_blend_epi16(feba, dchg, 0xF0)); /* DCBA: A in word 0 */
+    _mm_storeu_si128((__m128i *)&state[4], _mm_alignr_epi8(dchg, feba, 8));  /* HGFE: E in word 4 */
+}
+#endif
+
+/* ``blocks`` blocks of 64 bytes at ``data`` compressed into ``state``. */
+static void compressBlocks(uint32_t state[8], const unsigned char *data, size_t blocks) {
+#ifdef SHA256_X86
+    if (hasShaExtensions()) {
+        compressWithShaExtensions(state, data, blocks);
+        return;
+    }
+#endif
+    for (; blocks > 0; blocks--, data += 64) compress(state, data);
+}
+
 void sha256Start(Sha256 *context) {
     memcpy(context->state, H0, sizeof(H0));
     context->length = 0;
@@ -73,6 +136,13 @@ void sha256Add(Sha256 *context, const void *data, size_t size) {
     const unsigned char *bytes = data;
     context->length += size;
     while (size > 0) {
+        if (context->used == 0 && size >= sizeof(context->block)) { /* whole blocks straight from the data */
+            size_t blocks = size / sizeof(context->block);
+            compressBlocks(context->state, bytes, blocks);
+            bytes += blocks * sizeof(context->block);
+            size -= blocks * sizeof(context->block);
+            continue;
+        }
         size_t take = sizeof(context->block) - context->used;
         if (take > size) take = size;
         memcpy(context->block + context->used, bytes, take);
@@ -80,7 +150,7 @@ void sha256Add(Sha256 *context, const void *data, size_t size) {
         bytes += take;
         size -= take;
         if (context->used == sizeof(context->block)) {
-            compress(context->state, context->block);
+            compressBlocks(context->state, context->block, 1);
             context->used = 0;
         }
     }
