@@ -62,15 +62,18 @@ VECTORS = {b"": "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b85
            b"a" * 1_000_000: "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0"}
 
 
-@pytest.fixture(scope="module")
-def check(tmp_path_factory):
+@pytest.fixture(scope="module", params=["as-built", "portable"])
+def check(tmp_path_factory, request):
+    """The check program with sha256.c as FMUs build it (the x86 SHA extensions where this
+    processor has them) and with its portable compression only."""
     compiler = shutil.which("cc")
     if compiler is None:
         pytest.skip("the system C compiler (cc) is needed")
     folder = tmp_path_factory.mktemp("manifest-check")
     (folder / "check.c").write_text(PROGRAM)
-    subprocess.run([compiler, "-std=c99", "-pedantic", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{RUNTIME}", "-o",
-                    folder / "check", folder / "check.c", RUNTIME / "sha256.c", RUNTIME / "manifest.c"], check=True)
+    portable = ["-DSHA256_PORTABLE"] if request.param == "portable" else []
+    subprocess.run([compiler, "-std=c99", "-pedantic", "-O2", "-Wall", "-Wextra", "-Werror", *portable, f"-I{RUNTIME}",
+                    "-o", folder / "check", folder / "check.c", RUNTIME / "sha256.c", RUNTIME / "manifest.c"], check=True)
     return folder / "check"
 
 

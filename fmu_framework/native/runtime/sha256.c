@@ -11,7 +11,7 @@
 
 #include <string.h>
 
-#if defined(__x86_64__) || defined(__i386__)
+#if (defined(__x86_64__) || defined(__i386__)) && !defined(SHA256_PORTABLE) /* the tests build both */
 #include <cpuid.h>
 #include <immintrin.h>
 #define SHA256_X86 1
