@@ -192,10 +192,11 @@ class Emulator:
         silence = now - self.last_command
         if self.armed and not self.watchdog_tripped and silence > self.settings.watchdog:
             self.watchdog_tripped = True
-            self.counters["watchdog_trips"] += 1
             self.force = 0.0
             log.warning("watchdog: no valid command for %.1f ms (limit %.0f ms), drive force set to zero",
                         1000 * silence, 1000 * self.settings.watchdog)
+            # counted last: a reader that sees the count sees the force zeroed and the line logged
+            self.counters["watchdog_trips"] += 1
         self._advance(period, self.force)
         self._next_tick += period
         if self._next_tick <= now:
