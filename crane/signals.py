@@ -1,8 +1,7 @@
-"""Time signals of the paper's scenarios that no FMU produces, as plain functions of time: the
-project's signal library, which any scenario or system file may call (``__all__``)."""
+"""Time signals of the paper's scenarios that no FMU produces, as plain functions of time. Each
+is registered in pyproject.toml's entry-point group gantry_crane_fmus.signals, which makes it a
+function any scenario or system file may call."""
 import math
-
-__all__ = ["trajectory_44", "swing_disturbance"]
 
 
 def trajectory_44(t, x_final=2.0, rate=8.33):

@@ -7,7 +7,6 @@ Enumeration inputs, true or false for Boolean inputs, a text for String inputs.
 import bisect
 import csv
 import functools
-import importlib
 import math
 from importlib import metadata
 from pathlib import Path
@@ -17,9 +16,8 @@ from ..system import ConfigurationError
 from ..text import shown
 
 KINDS = ("constant", "csv", "function")
-#: the project's signal library: its functions are callable from any file
-LIBRARY = "crane.signals"
-#: the entry-point group in which an installed package registers its signal functions
+#: the entry-point group in which an installed package registers its signal functions; this
+#: project registers its own (crane.signals) there too, so the engine names no library
 ENTRY_POINTS = "gantry_crane_fmus.signals"
 _REGISTERED = {}  # "module:name": function, registered by code in this process (``register``)
 #: the value type of a signal, by the FMI type of the inputs it drives
@@ -145,12 +143,9 @@ def _installed():
 
 
 def function(name, where):
-    """The signal function ``name`` ("module:name") names, when it is one a file may call: of
-    the project's library, registered in this process, or registered by an installed package.
-    A file names code, it never chooses what to import: anything else is refused."""
-    module_name, _, attribute = str(name).partition(":")
-    if module_name == LIBRARY and attribute in importlib.import_module(LIBRARY).__all__:
-        return getattr(importlib.import_module(LIBRARY), attribute)
+    """The signal function ``name`` ("module:name") names, when it is one a file may call:
+    registered in this process or by an installed package (this project's own among them). A
+    file names code, it never chooses what to import: anything else is refused."""
     if name in _REGISTERED:
         return _REGISTERED[name]
     if name in _installed():
@@ -159,11 +154,10 @@ def function(name, where):
         except Exception as error:  # an installed package's import: report whatever it raises
             raise ConfigurationError([f"{where}: {name!r}, registered in {ENTRY_POINTS}, cannot be loaded: "
                                       f"{shown(error)}"]) from None
-    library = importlib.import_module(LIBRARY)
+    known = sorted({*_REGISTERED, *_installed()})
     raise ConfigurationError([f"{where}: function {shown(repr(name))} is not a signal function a file may call: "
-                              f"those are the project's ({', '.join(f'{LIBRARY}:{n}' for n in library.__all__)}) "
-                              f"and those an installed package registers in the entry-point group {ENTRY_POINTS} "
-                              "(docs/security.md, \"Signal functions\")"])
+                              f"those are the ones installed packages register in the entry-point group "
+                              f"{ENTRY_POINTS} ({', '.join(known) or 'none'}) (docs/security.md, \"Signal functions\")"])
 
 
 def _function_signal(where, spec, family):
