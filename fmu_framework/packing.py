@@ -267,15 +267,21 @@ def _imports(installation, path):
 
 def glibc_floor(paths):
     """The newest GLIBC_x.y symbol version any of the ELF files ``paths`` needs, as "x.y"."""
-    newest = max((_newest_glibc(hashlib.sha256(data).digest(), data)
-                  for data in (Path(path).read_bytes() for path in paths)), default=(0, 0))
+    newest = (0, 0)
+    for path in paths:
+        data = Path(path).read_bytes()
+        digest = hashlib.sha256(data).digest()
+        if digest not in _NEWEST_GLIBC:  # every FMU of a build packs the same libraries
+            _NEWEST_GLIBC[digest] = _newest_glibc(data)
+        newest = max(newest, _NEWEST_GLIBC[digest])
     return f"{newest[0]}.{newest[1]}"
 
 
-@functools.lru_cache(maxsize=None)
-def _newest_glibc(digest, data=b""):
-    """(x, y) of the newest GLIBC_x.y the ELF file of bytes ``data`` needs; once per process and
-    content (``digest``, its SHA-256): every FMU of a build packs the same libraries."""
+_NEWEST_GLIBC = {}  # SHA-256 of an ELF file: the newest (x, y) of GLIBC_x.y it needs, once per process
+
+
+def _newest_glibc(data):
+    """(x, y) of the newest GLIBC_x.y the ELF file of bytes ``data`` needs."""
     from elftools.elf.elffile import ELFFile
     from elftools.elf.gnuversions import GNUVerNeedSection
     newest = (0, 0)
