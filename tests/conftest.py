@@ -1,5 +1,7 @@
 """Fixtures shared by the tests: the FMUs, built once per test session."""
+import atexit
 import os
+import shutil
 import sys
 import tempfile
 import threading
@@ -20,6 +22,17 @@ settings.load_profile("any-machine")
 # (fmu_framework/runtime_record.py): the suite's builds write a configuration folder of their own,
 # never the user's, and the C hosts it starts read that one
 os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="gantry-crane-config-")
+
+# The suite starts over a thousand Pythons (crane-cosim commands, study workers, the FMUs' own
+# interpreters in the C hosts). Where the environment says PYTHONDONTWRITEBYTECODE (this
+# machine's does), each would compile every module of the project afresh (0.25 s of a crane-cosim
+# command's 0.65): one bytecode cache for the session instead, outside the sources and the FMUs'
+# folders, made by the first process (pytest-xdist's workers and every command inherit it)
+if "PYTHONPYCACHEPREFIX" not in os.environ:
+    os.environ["PYTHONPYCACHEPREFIX"] = tempfile.mkdtemp(prefix="gantry-crane-pycache-")
+    atexit.register(shutil.rmtree, os.environ["PYTHONPYCACHEPREFIX"], ignore_errors=True)
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode, sys.pycache_prefix = False, os.environ["PYTHONPYCACHEPREFIX"]
 
 import build_fmus  # noqa: E402
 
@@ -54,7 +67,6 @@ def plant(fmus):
 @pytest.fixture(scope="session")
 def c_host(tmp_path_factory):
     """tests/c_importer/host.c compiled: an FMI host in C with no Python in its process."""
-    import shutil
     import subprocess
 
     import fmpy

@@ -44,8 +44,12 @@ VARIABLE = "GANTRY_CRANE_FMUS_PYTHON"
 NOBODY = 65534
 PLAIN_MODELS = ("CranePlant", "CraneController", "EnergyController", "CraneTestbed")
 FMI3_MODELS = ("CranePlant", "CraneController")
-#: what the venv of another Python needs to build a self-contained FMU (the versions are ours)
-BUILD_PACKAGES = ("pythonfmu", "pythonfmu3", "fmpy", "ziglang", "pyelftools", "pefile", "filelock", "platformdirs")
+#: what the venv of another Python needs to build a self-contained FMU (the versions are ours):
+#: the packages that are the same for every Python 3 (pure Python, and Zig's own binaries), taken
+#: from the venv the tests run in, and the one with extension modules of that Python, installed
+SHARED_PACKAGES = ("pythonfmu", "pythonfmu3", "fmpy", "attrs", "ziglang", "pyelftools", "pefile", "filelock",
+                   "platformdirs")
+INSTALLED_PACKAGES = ("numpy",)
 #: the instance names and String values of the names-and-messages cases (no NUL: C strings)
 TRICKY = {"percent": b"%s%n%x", "reference": b"#r0#", "hash-pair": b"a##b#", "10000-bytes": b"A" * 10000,
           "non-utf8": b"\xff\xfecrane\x80\xc3("}
@@ -213,48 +217,45 @@ class Workshop:
     def _other_python_build(self):
         """A self-contained CranePlant packing another Python (3.12 beside our 3.11): the build
         packs the Python it runs in (fmu_framework/packing.py: this_installation), so it runs in
-        a venv of that Python with the build's packages, made here once (pip: about 20 s, the
-        build about 8 s). The venv takes our own Zig (the ziglang package is the same for every
-        Python) through a .pth file: a Zig of its own would rebuild its C library caches
-        first, two minutes more."""
+        a venv of that Python made here once. What is the same for every Python 3 (SHARED_PACKAGES)
+        is our own venv's, through a .pth file: pip would fetch them again with all of fmpy's
+        dependencies (20 s), and a Zig of its own would rebuild its C library caches first, two
+        minutes more; only numpy is installed (our pip, for that Python: 4 s). The build takes about 4 s."""
         import importlib.metadata
-        import importlib.util
         minor, prefix = self.other_python()
         venv = self.scratch / f"venv-3.{minor}"
         started = time.monotonic()
-        done = subprocess.run([str(prefix / "bin" / f"python3.{minor}"), "-m", "venv", str(venv)],
+        done = subprocess.run([str(prefix / "bin" / f"python3.{minor}"), "-m", "venv", "--without-pip", str(venv)],
                               capture_output=True, text=True)
         if done.returncode != 0:
             raise Unavailable(f"no venv of Python 3.{minor} could be made: {_tail(done.stderr, 500)}")
-        pins = []
-        for package in BUILD_PACKAGES:
-            if package == "ziglang":
-                continue
-            try:
-                pins.append(f"{package}=={importlib.metadata.version(package)}")
-            except importlib.metadata.PackageNotFoundError:
-                pins.append(package)
-        done = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet",
+        where = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+        site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", where], capture_output=True, text=True,
+                                   check=True).stdout.strip())
+        # our own pip, for that Python (a pip of its own would take as long again to start)
+        pins = [f"{package}=={importlib.metadata.version(package)}" for package in INSTALLED_PACKAGES]
+        done = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--only-binary=:all:",
+                               "--python-version", f"3.{minor}", "--implementation", "cp", "--target", str(site),
                                "--disable-pip-version-check", *pins], capture_output=True, text=True)
         if done.returncode != 0:
             raise Unavailable(f"the build's packages could not be installed in a venv of Python 3.{minor} "
                               f"({' '.join(pins)}): {_tail(done.stdout + done.stderr, 800)}")
-        zig = importlib.util.find_spec("ziglang")
-        if zig is None or not zig.submodule_search_locations:
-            raise BuildFailed("the ziglang package is not installed in the Python that runs the tests")
         shared = self.scratch / "shared-packages"
         shared.mkdir(exist_ok=True)
-        (shared / "ziglang").symlink_to(list(zig.submodule_search_locations)[0])
-        # and its metadata: the build reads Zig's version for the licence texts it carries
-        distribution = importlib.metadata.distribution("ziglang")
-        info = next(f.parts[0] for f in distribution.files if f.parts[0].endswith(".dist-info"))
-        (shared / info).symlink_to(distribution.locate_file(info))
-        where = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
-        site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", where], capture_output=True, text=True,
-                                   check=True).stdout.strip())
+        for package in SHARED_PACKAGES:
+            try:
+                distribution = importlib.metadata.distribution(package)
+            except importlib.metadata.PackageNotFoundError:
+                raise BuildFailed(f"the {package} package is not installed in the Python that runs the tests") from None
+            # its modules and its metadata (the build reads versions for the licence texts it carries)
+            tops = {f.parts[0] for f in distribution.files if len(f.parts) > 1 and f.parts[0] not in ("..", "__pycache__")}
+            tops |= {f.name for f in distribution.files if len(f.parts) == 1 and f.suffix == ".py"}
+            for top in tops:
+                if not (shared / top).exists():
+                    (shared / top).symlink_to(distribution.locate_file(top))
         (site / "host-torture-shared.pth").write_text(f"{shared}\n")
         self.log(f"made a venv of Python 3.{minor} in {time.monotonic() - started:.0f} s")
-        # no .pyc of Python 3.{minor} written into our own venv's ziglang
+        # no .pyc of Python 3.{minor} written into our own venv's packages
         built = self._build("other-python", ("CranePlant",), self_contained=True, python=str(venv / "bin" / "python"),
                             env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
         built["minor"] = minor
