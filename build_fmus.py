@@ -39,10 +39,12 @@ READMES = (PROJECT_ROOT / "fmu_plant" / "README.md", PROJECT_ROOT / "fmu_control
            PROJECT_ROOT / "docs" / "importing.md")
 
 
-def default_out(self_contained=False):
-    """Where FMUs are built unless a folder is named: the FMU cache, or for self-contained FMUs its
-    self-contained/ subfolder."""
-    return cache.folder() / "self-contained" if self_contained else cache.folder()
+def default_out(self_contained=False, separate_process=False):
+    """Where FMUs are built unless a folder is named: the FMU cache, for self-contained FMUs its
+    self-contained/ subfolder, for FMUs that run each instance in a process of its own a
+    separate-process/ subfolder of either."""
+    folder = cache.folder() / "self-contained" if self_contained else cache.folder()
+    return folder / "separate-process" if separate_process else folder
 
 
 def fmi_folder(out_dir, fmi):
@@ -50,20 +52,22 @@ def fmi_folder(out_dir, fmi):
     return Path(out_dir) if fmi == "2" else Path(out_dir) / f"fmi{fmi}"
 
 
-def build_all(out_dir=None, models=tuple(MODELS), log=print, fmi="2", self_contained=False):
+def build_all(out_dir=None, models=tuple(MODELS), log=print, fmi="2", self_contained=False, separate_process=False):
     """Build the named FMUs of one FMI version ("2" or "3") into ``fmi_folder(out_dir, fmi)``
-    (``out_dir`` by default ``default_out(self_contained)``),
-    ``self_contained`` with the Python runtime packed (fmu_framework/packing.py); returns
+    (``out_dir`` by default ``default_out(self_contained, separate_process)``),
+    ``self_contained`` with the Python runtime packed (fmu_framework/packing.py),
+    ``separate_process`` with a worker process per instance as their default; returns
     {model identifier: FMU path}."""
     unknown = [name for name in models if name not in MODELS]
     if unknown:
         raise BuildError(f"unknown model(s) {', '.join(unknown)}; the models are {', '.join(MODELS)}")
-    out_dir = out_dir or default_out(self_contained)
+    out_dir = out_dir or default_out(self_contained, separate_process)
+    kinds = "".join((", self-contained" if self_contained else "", ", separate-process" if separate_process else ""))
     paths = {}
     for number, name in enumerate(models, start=1):
-        log(f"[{number}/{len(models)}] building {name} (FMI {fmi}.0{', self-contained' if self_contained else ''})")
+        log(f"[{number}/{len(models)}] building {name} (FMI {fmi}.0{kinds})")
         paths[name] = build_fmu(MODELS[name], name, fmi_folder(out_dir, fmi), log=log, fmi=fmi,
-                                self_contained=self_contained)
+                                self_contained=self_contained, separate_process=separate_process)
     return paths
 
 
@@ -136,6 +140,9 @@ def main(argv=None):
     parser.add_argument("--self-contained", action="store_true",
                         help="pack the Python this build runs in into each FMU, so that it needs no Python on the "
                              "target machine (docs/importing.md)")
+    parser.add_argument("--separate-process", action="store_true",
+                        help="make each instance run in a worker process of its own the FMUs' default (default folder: "
+                             "the cache's separate-process/ subfolder; docs/importing.md, \"A process of its own\")")
     parser.add_argument("--update-readmes", action="store_true",
                         help="rewrite the variable tables in the model READMEs and docs/importing.md")
     args = parser.parse_args(argv)
@@ -143,13 +150,16 @@ def main(argv=None):
         parser.error("--update-readmes needs all models built as FMI 2.0")
     if args.update_readmes and not cache.in_source_tree():
         parser.error("--update-readmes rewrites files of the source tree; run it in a clone of the project")
-    if args.self_contained and (args.update_readmes or args.cross_check):
-        parser.error("--update-readmes and --cross-check use the plain FMUs; build them without --self-contained")
-    out = args.out or default_out(args.self_contained)
+    for option in ("self_contained", "separate_process"):
+        if getattr(args, option) and (args.update_readmes or args.cross_check):
+            parser.error(f"--update-readmes and --cross-check use the plain FMUs; build them without "
+                         f"--{option.replace('_', '-')}")
+    out = args.out or default_out(args.self_contained, args.separate_process)
     if args.cross_check and "2" not in args.fmi:
         parser.error("--cross-check writes the files of the FMI 2.0 FMUs; build them (--fmi 2 or 2,3)")
     try:
-        built = {fmi: build_all(out, args.models, fmi=fmi, self_contained=args.self_contained) for fmi in args.fmi}
+        built = {fmi: build_all(out, args.models, fmi=fmi, self_contained=args.self_contained,
+                                separate_process=args.separate_process) for fmi in args.fmi}
         paths = built.get("2")
         if args.update_readmes:
             update_readmes(paths)

@@ -289,6 +289,9 @@ def main(argv=None):
                       help="FMI versions, 2, 3 or 2,3 (default: 2)")
     fmus.add_argument("--self-contained", action="store_true",
                       help="with the Python runtime packed, for machines without Python (docs/importing.md)")
+    fmus.add_argument("--separate-process", action="store_true",
+                      help="each instance runs in a worker process of its own by default (docs/importing.md, "
+                           "\"A process of its own\")")
     fmus.add_argument("--cross-check", type=Path, metavar="DIR", help="also write the FMI cross-check files into DIR")
     fmus.set_defaults(handler=command_fmus)
     args = parser.parse_args(argv)

@@ -62,8 +62,11 @@ from . import licenses, model_description, model_description3, packing, readme, 
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
-#: the native code by concern: the FMI status layers, and the Python runtime they bring up
-LAYERS, RUNTIME = NATIVE / "layers", NATIVE / "runtime"
+#: the native code by concern: the FMI status layers, the Python runtime they bring up, and the
+#: process boundary of the separate-process mode
+LAYERS, RUNTIME, BOUNDARY = NATIVE / "layers", NATIVE / "runtime", NATIVE / "boundary"
+#: the worker program of the separate-process mode, in binaries/<platform>/ of every FMU
+WORKER = "gantry-crane-fmus-worker"
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 
 #: the project's packages, whose absolute imports are made relative when packed
@@ -98,6 +101,9 @@ class Version:
         Those modules.
     layer : Path
         The status layer's C source.
+    remote : Path
+        Its separate-process mode's C source (the table of pythonfmu's functions carried to a
+        worker process).
     platforms : dict
         FMI platform folder -> (Zig target, suffix, flags, the export library's name in the runtime's wheel,
         the folder of the wheel's binaries).
@@ -108,15 +114,18 @@ class Version:
     runtime: object
     runtime_modules: tuple
     layer: Path
+    remote: Path
     platforms: dict
 
     @property
     def native_sources(self):
         """The status layer's sources, compiled into one library per platform."""
-        return (self.layer, LAYERS / "layer_common.c", LAYERS / "layer_common.h", RUNTIME / "python_runtime.c",
-                RUNTIME / "python_runtime.h", RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h",
-                RUNTIME / "process.c", RUNTIME / "process.h", RUNTIME / "manifest.c", RUNTIME / "manifest.h",
-                RUNTIME / "sha256.c", RUNTIME / "sha256.h")
+        return (self.layer, self.layer.with_name(f"inner{self.fmi}.h"), LAYERS / "layer_common.c",
+                LAYERS / "layer_common.h", RUNTIME / "python_runtime.c", RUNTIME / "python_runtime.h",
+                RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h", RUNTIME / "process.c", RUNTIME / "process.h",
+                RUNTIME / "manifest.c", RUNTIME / "manifest.h", RUNTIME / "sha256.c", RUNTIME / "sha256.h",
+                self.remote, BOUNDARY / "remote.c", BOUNDARY / "remote.h", BOUNDARY / "channel.c",
+                BOUNDARY / "channel.h")
 
     def export_library(self, platform):
         """The runtime's export library for a platform, from its wheel."""
@@ -127,13 +136,13 @@ class Version:
 VERSIONS = {
     "2": Version("2", "fmi2.py", pythonfmu,
                  ("fmi2slave.py", "enums.py", "variables.py", "logmsg.py", "default_experiment.py", "_version.py"),
-                 LAYERS / "status_layer.c",
+                 LAYERS / "status_layer.c", BOUNDARY / "remote2.c",
                  {"linux64": (*_LINUX, "libpythonfmu-export.so", "linux64"),
                   "win64": (*_WINDOWS, "pythonfmu-export.dll", "win64")}),
     "3": Version("3", "fmi3.py", pythonfmu3,
                  ("fmi3slave.py", "enums.py", "variables.py", "variable_types.py", "unit.py", "logmsg.py",
                   "default_experiment.py", "cosimulation.py", "modelexchange.py", "_version.py"),
-                 LAYERS / "status_layer3.c",
+                 LAYERS / "status_layer3.c", BOUNDARY / "remote3.c",
                  {"x86_64-linux": (*_LINUX, "libpythonfmu-export.so", "x86_64-linux"),
                   "x86_64-windows": (*_WINDOWS, "pythonfmu-export.dll", "x86_64-windows")}),
 }
@@ -171,12 +180,18 @@ def relocate_imports(source, depth, filename):
     return "".join(lines)
 
 
+def package_folder(model_module):
+    """The folder of the package a model module is in (the project's, or one of a user's on the
+    Python path)."""
+    return Path(importlib.import_module(model_module.split(".")[0]).__file__).resolve().parent
+
+
 def packed_sources(model_module, version=VERSIONS["2"]):
     """{path inside the unique package: source text} for one model module, e.g. 'fmu_plant.crane_plant'."""
     package = model_module.split(".")[0]
     files = {}
     folders = [(PROJECT_ROOT / "crane", None), (PROJECT_ROOT / "fmu_framework", (*FRAMEWORK_RUNTIME, version.slave)),
-               (PROJECT_ROOT / package, None)]
+               (package_folder(model_module), None)]
     folders += [(PROJECT_ROOT / extra, modules) for extra, modules in EXTRA_SOURCES.get(package, [])]
     for folder, names in folders:
         for path in sorted(folder.glob("*.py")):
@@ -242,12 +257,13 @@ def entry_module3(unique, model_module, class_name):
             f"    __doc__ = _packed.{class_name}.__doc__\n")
 
 
-def compile_library(target, sources, destination, flags=()):
-    """Compile C ``sources`` into a shared library at ``destination`` for a Zig ``target``, with
-    the FMI headers and warnings as errors."""
+def compile_library(target, sources, destination, flags=(), program=False):
+    """Compile C ``sources`` into a shared library (a ``program`` if asked) at ``destination`` for
+    a Zig ``target``, with the FMI headers and warnings as errors."""
     with tempfile.TemporaryDirectory(prefix="native_") as scratch:
         output = Path(scratch) / destination.name
-        command = [*zig.COMMAND, "-target", target, *COMPILE_FLAGS, f"-I{FMI_HEADERS}",
+        compile_flags = [flag for flag in COMPILE_FLAGS if not (program and flag == "-shared")]
+        command = [*zig.COMMAND, "-target", target, *compile_flags, f"-I{FMI_HEADERS}",
                    "-o", str(output), *map(str, sources), *flags]
         result = subprocess.run(command, capture_output=True, text=True, env=zig.environment())
         if result.returncode != 0:
@@ -255,6 +271,8 @@ def compile_library(target, sources, destination, flags=()):
                              f"{result.stdout}{result.stderr}")
         destination.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(output, destination)
+        if program:
+            destination.chmod(0o755)
 
 
 def compile_status_layer(platform, destination, version=VERSIONS["2"]):
@@ -271,6 +289,19 @@ def status_layer(platform, cache, version=VERSIONS["2"]):
     if not path.exists():
         compile_status_layer(platform, path, version)
     return path
+
+
+def worker_program(platform, cache, version=VERSIONS["2"]):
+    """native/boundary/worker.c compiled for a platform, once per source version into ``cache``."""
+    target, suffix, flags, *_ = version.platforms[platform]
+    sources = (BOUNDARY / "worker.c", BOUNDARY / "channel.h")
+    digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources) + platform.encode()
+                            + " ".join(COMPILE_FLAGS).encode()).hexdigest()[:16]
+    extension = ".exe" if suffix == ".dll" else ""
+    path = cache / f"{WORKER}-{platform}-{digest}{extension}"
+    if not path.exists():
+        compile_library(target, sources[:1], path, [flag for flag in flags if flag != "-fPIC"], program=True)
+    return path, f"{WORKER}{extension}"
 
 
 def build_platform(version):
@@ -315,7 +346,31 @@ def installed_starters(platform, cache, version):
     return starters
 
 
-def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contained=False):
+#: the file in resources/ that makes a worker process per instance the FMU's default
+SEPARATE_PROCESS_FILE = "resources/separate-process.txt"
+
+
+def separate_process_default():
+    """The text of SEPARATE_PROCESS_FILE: its first character is what the FMU's binary reads."""
+    return ("1\n# Each instance of this FMU runs in a worker process of its own (built with --separate-process).\n"
+            "# GANTRY_CRANE_FMUS_SEPARATE_PROCESS=0 in the importer's environment runs them in its own process.\n")
+
+
+def with_separate_process(source, destination):
+    """A copy of the FMU ``source`` at ``destination`` whose instances run in worker processes of
+    their own by default (SEPARATE_PROCESS_FILE added); the rest is the FMU's, byte for byte."""
+    destination = Path(destination)
+    partial = destination.with_name(destination.name + ".part")
+    with zipfile.ZipFile(source) as original, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as copy:
+        for info in original.infolist():
+            if info.filename != SEPARATE_PROCESS_FILE:
+                copy.writestr(info, original.read(info))
+        copy.writestr(SEPARATE_PROCESS_FILE, separate_process_default())
+    partial.replace(destination)
+    return destination
+
+
+def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contained=False, separate_process=False):
     """Build one FMU into ``out_dir``; returns its path.
 
     Parameters
@@ -335,6 +390,10 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
         the FMU then needs no Python on the target machine. It carries that platform's binaries
         only, since another platform's would need an installed Python, and its modelDescription
         declares needsExecutionTool="false" for every binary it has.
+    separate_process : bool
+        Make a worker process per instance the FMU's default (SEPARATE_PROCESS_FILE): each
+        instance then runs its Python in a process of its own (docs/importing.md, "A process of
+        its own"); an importer's GANTRY_CRANE_FMUS_SEPARATE_PROCESS overrides it.
     """
     if fmi not in VERSIONS:
         raise BuildError(f"FMI version {fmi!r} is not built here; the versions are {', '.join(VERSIONS)}")
@@ -375,6 +434,8 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
         log(f"  {class_name}: status layer for {platform}")
         contents[f"binaries/{platform}/{class_name}{suffix}"] = status_layer(platform, out_dir / ".native", version)
         contents[f"binaries/{platform}/{INNER_LIBRARY}{suffix}"] = version.export_library(platform)
+        worker, worker_name = worker_program(platform, out_dir / ".native", version)
+        contents[f"binaries/{platform}/{worker_name}"] = worker
         for python, starter in installed_starters(platform, out_dir / ".native", version).items():
             contents[f"binaries/{platform}/python-start/{python}{suffix}"] = starter
             starters.append(python)
@@ -384,11 +445,13 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
             except runtime_record.RecordError as error:
                 raise BuildError(f"{class_name}: {error}") from None
     runtime_record.remember_build_python()
+    if separate_process:
+        contents[SEPARATE_PROCESS_FILE] = separate_process_default().encode()
     contents["resources/slavemodule.txt"] = f"{unique}_entry".encode()
     contents[f"resources/{unique}_entry.py"] = entry.encode()
     for path in sorted(sources):
         contents[f"resources/{unique}/{path}"] = sources[path].encode()
-    readme_file = PROJECT_ROOT / model_module.split(".")[0] / "README.md"
+    readme_file = package_folder(model_module) / "README.md"
     if not readme_file.is_file():
         raise BuildError(f"{class_name}: {readme_file} is missing; an FMU's documentation/index.html is made from "
                          "its model package's README.md")

@@ -653,15 +653,18 @@ def _other_python(w):
     def check(out):
         _expect(out.end, "the host did not reach its end")
         _expect(out.outcomes.get((0, 1), ("",))[0] == "ok", "our FMU did not instantiate first")
-        _expect(out.outcomes.get((1, 1), ("",))[0] == "refused",
-                f"the FMU of Python 3.{minor} was not refused in a process that runs {ours_version}")
-        said = [log.text.decode(errors="replace") for log in out.logs_of(1) if log.status >= 3]
-        _expect(len(said) == 1, f"{len(said)} messages for the refusal, not one")
-        _expect(f"3.{minor}" in said[0] and ours_version in said[0],
-                f"the refusal does not name both Pythons (3.{minor} needed, {ours_version} running): {said[0][:600]}")
-        _expect(out.stepped.get((0, 1), (0, 9))[1] <= 1, f"our FMU no longer steps: {out.stepped.get((0, 1))}")
-        return "refused"
-    return _instantiate(w, [ours, other["CranePlant"]], "--sequential", "--log", "--step", "3", "0", check=check)
+        _expect(out.outcomes.get((1, 1), ("",))[0] == "ok",
+                f"the FMU of Python 3.{minor} did not instantiate (in a worker process) in a process that runs "
+                f"{ours_version}")
+        warned = [log.text.decode(errors="replace") for log in out.logs_of(1) if log.status == 1]
+        _expect(len(warned) == 1, f"{len(warned)} warnings for the worker process, not one")
+        _expect("worker process" in warned[0] and f"3.{minor}" in warned[0] and ours_version in warned[0],
+                f"the warning does not say why it runs apart, naming both Pythons (3.{minor} needed, "
+                f"{ours_version} running): {warned[0][:600]}")
+        for index in (0, 1):
+            _expect(out.stepped.get((index, 1), (0, 9))[1] <= 1, f"FMU {index} does not step: {out.stepped.get((index, 1))}")
+        return "ok"
+    return _instantiate(w, [ours, other["CranePlant"]], "--sequential", "--log", "--step", "3", "0,1", check=check)
 
 
 def _names(key):

@@ -9,8 +9,8 @@ hang and each case ending as it specifies:
 - instantiate/free cycles across four threads: all complete;
 - orders (self-contained CranePlant and CraneTestbed either way round, plain after
   self-contained and the reverse): both instantiate, the plant steps afterwards;
-- a self-contained FMU of another Python minor after ours: refused with one message naming both
-  versions, ours still steps;
+- a self-contained FMU of another Python minor after ours: runs in a worker process of its own,
+  with one warning naming both versions, and both step;
 - instance names and String values holding %s%n%x, #r0#, "##", 10000 bytes and non-UTF-8
   bytes, then fmi2SetReal(NaN): the host's printf-formatting logger gets the name and prints it
   exactly as given (a name that is no UTF-8 may be refused instead);

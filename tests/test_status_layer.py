@@ -15,6 +15,8 @@ FMI2_CO_SIMULATION = (
     "SerializeFMUstate DeSerializeFMUstate GetDirectionalDerivative SetRealInputDerivatives "
     "GetRealOutputDerivatives DoStep CancelStep GetStatus GetRealStatus GetIntegerStatus GetBooleanStatus "
     "GetStringStatus").split()
+#: beside the FMI functions, the entry a worker process of the separate-process mode runs
+SERVE = "gantryCraneFmusServe"
 
 
 @pytest.mark.parametrize("model", ["CranePlant", "CraneController", "EnergyController"])
@@ -24,10 +26,20 @@ def test_win64_binary_exports_every_function(fmus, model):
         inner = archive.read("binaries/win64/pythonfmu-export.dll")
     assert layer.FILE_HEADER.Machine == pefile.MACHINE_TYPE["IMAGE_FILE_MACHINE_AMD64"]
     exported = {symbol.name.decode() for symbol in layer.DIRECTORY_ENTRY_EXPORT.symbols}
-    assert exported == {f"fmi2{name}" for name in FMI2_CO_SIMULATION}
+    assert exported == {f"fmi2{name}" for name in FMI2_CO_SIMULATION} | {SERVE}
     assert inner[:2] == b"MZ"
     # the layer finds pythonfmu's library by this name beside itself
     assert "pythonfmu-export.dll".encode("utf-16-le") in layer.__data__
+
+
+def test_win64_worker_program_is_a_windows_program_that_needs_no_python(fmus):
+    """The separate-process mode's worker for Windows (cross-compiled; not run here)."""
+    with zipfile.ZipFile(fmus["CranePlant"]) as archive:
+        worker = pefile.PE(data=archive.read("binaries/win64/gantry-crane-fmus-worker.exe"))
+    assert worker.FILE_HEADER.Machine == pefile.MACHINE_TYPE["IMAGE_FILE_MACHINE_AMD64"]
+    assert worker.is_exe() and not worker.is_dll()
+    imported = {entry.dll.decode().lower() for entry in worker.DIRECTORY_ENTRY_IMPORT}
+    assert imported <= {"kernel32.dll"} | {name for name in imported if name.startswith("api-ms-win-crt-")}
 
 
 def test_win64_binary_finds_python_at_run_time(fmus):

@@ -6,7 +6,7 @@ import shutil
 from pathlib import Path
 
 import build_fmus
-from fmu_framework.build import project_version
+from fmu_framework.build import project_version, with_separate_process
 
 from ..paper import project_fmus
 from ..system import ConfigurationError
@@ -22,8 +22,10 @@ def command_fmus(args):
     """Copy the named models' FMUs (every model by default) of each FMI version to ``args.out``,
     FMI 3.0 ones into its fmi3/ subfolder as build_fmus.py lays them out."""
     versions = args.fmi
-    if args.self_contained and args.cross_check:
-        raise ConfigurationError(["--cross-check uses the plain FMUs; copy them without --self-contained"])
+    for option in ("self_contained", "separate_process"):
+        if getattr(args, option) and args.cross_check:
+            raise ConfigurationError([f"--cross-check uses the plain FMUs; copy them without "
+                                      f"--{option.replace('_', '-')}"])
     unknown = [name for name in args.models if name not in build_fmus.MODELS]
     if unknown:
         raise ConfigurationError([f"unknown model(s) {', '.join(unknown)}; the models are "
@@ -36,8 +38,12 @@ def command_fmus(args):
         folder.mkdir(parents=True, exist_ok=True)
         for model in models:
             built = project_fmus.resolve(model, fmi=fmi, self_contained=args.self_contained)
-            copied[fmi, model] = Path(shutil.copy2(built, folder / Path(built).name))
-            print(f"  {copied[fmi, model]} (FMI {fmi}.0{', self-contained' if args.self_contained else ''})")
+            target = folder / Path(built).name
+            copied[fmi, model] = (with_separate_process(built, target) if args.separate_process
+                                  else Path(shutil.copy2(built, target)))
+            kinds = "".join((", self-contained" if args.self_contained else "",
+                             ", each instance in a process of its own" if args.separate_process else ""))
+            print(f"  {copied[fmi, model]} (FMI {fmi}.0{kinds})")
     if args.cross_check:
         if "2" not in versions:
             raise ConfigurationError(["--cross-check writes the files of the FMI 2.0 FMUs; add --fmi 2"])

@@ -25,6 +25,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../boundary/channel.h"
 #include "../runtime/exit_guard.h"
 #include "../runtime/process.h"
 #include "../runtime/python_runtime.h"
@@ -51,6 +52,7 @@ static LibHandle innerLib = NULL;
 static PythonLiveness alive;         /* whether the Python is still up, once it is */
 static volatile int unloading = 0;    /* this library's destructor has run */
 static char folder[MAX_PATH_BYTES] = "";     /* this library's folder, ending in a separator (UTF-8) */
+static char selfPath[MAX_PATH_BYTES] = "";   /* this library's path (UTF-8) */
 #ifdef _WIN32
 static wchar_t folderW[MAX_PATH] = L"";
 #endif
@@ -120,6 +122,7 @@ const char *identify(char **description) {
         return problem = "the path of the FMU's binary is too long";
     wchar_t *dot = wcsrchr(slash, L'.');
     if (dot) *dot = L'\0';
+    WideCharToMultiByte(CP_UTF8, 0, path, -1, selfPath, sizeof(selfPath), NULL, NULL);
     WideCharToMultiByte(CP_UTF8, 0, slash + 1, -1, modelIdentifier, sizeof(modelIdentifier), NULL, NULL);
     slash[1] = L'\0';
     wcscpy(folderW, path);
@@ -134,6 +137,7 @@ const char *identify(char **description) {
     const char *slash = strrchr(info.dli_fname, '/');
     size_t dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
     if (dir + strlen(DESCRIPTION) + 1 > sizeof(path)) return problem = "the path of the FMU's binary is too long";
+    snprintf(selfPath, sizeof(selfPath), "%s", info.dli_fname);
     snprintf(modelIdentifier, sizeof(modelIdentifier), "%s", info.dli_fname + dir);
     char *dot = strrchr(modelIdentifier, '.');
     if (dot) *dot = '\0';
@@ -205,6 +209,39 @@ const char *loadInnerLibrary(const char *windowsFailure) {
     }
 #endif
     return NULL;
+}
+
+int workerPaths(char *worker, char *library, size_t size, char *error, size_t errorSize) {
+    if (!folder[0] || !selfPath[0]) {
+        snprintf(error, errorSize, "the folder of the FMU's binary is unknown");
+        return 0;
+    }
+    snprintf(worker, size, "%s%s", folder, WORKER_NAME);
+    snprintf(library, size, "%s", selfPath);
+    FILE *file = fopen(worker, "rb");
+    if (!file) {
+        snprintf(error, errorSize, "this FMU carries no worker program (%s); build it with a newer gantry-crane-fmus",
+                 worker);
+        return 0;
+    }
+    fclose(file);
+    return 1;
+}
+
+int chooseProcess(const char *(*loadInner)(void), char *conflict, size_t conflictSize, char *failure, size_t size) {
+    char resources[MAX_PATH_BYTES + 64];
+    snprintf(resources, sizeof(resources), "%s../../resources/", folder);
+    int separate = channelWanted(resources, failure, size);
+    if (separate) return separate;
+    const char *problem = loadInner();
+    if (!problem) return 0;
+    char worker[MAX_PATH_BYTES + 64], library[MAX_PATH_BYTES + 64], missing[MAX_MESSAGE];
+    if (pythonConflict() && workerPaths(worker, library, sizeof(worker), missing, sizeof(missing))) {
+        snprintf(conflict, conflictSize, "%s", problem);
+        return 1;
+    }
+    snprintf(failure, size, "cannot load the Python FMU library: %s", problem);
+    return -1;
 }
 
 /* --- the XML of modelDescription.xml --- */

@@ -53,6 +53,16 @@ const char *identify(char **description);
    no reason worth passing on). The caller holds the lock. */
 const char *loadInnerLibrary(const char *windowsFailure);
 
+/* The separate-process mode (boundary/channel.h): the worker program beside this library and this
+   library's own path, once identify() has found them; 0 and why in ``error`` if there is none. */
+int workerPaths(char *worker, char *library, size_t size, char *error, size_t errorSize);
+/* Where this FMU's instances are to run: 1 in worker processes of their own (the importer's
+   GANTRY_CRANE_FMUS_SEPARATE_PROCESS, else the build's default in resources/separate-process.txt,
+   or, with ``conflict`` saying why, a Python already in the process that this FMU cannot run
+   on); 0 in this process, its Python and inner library loaded by ``loadInner`` (the layer's);
+   -1 and why in ``failure`` if in neither. The caller holds the loading lock. */
+int chooseProcess(const char *(*loadInner)(void), char *conflict, size_t conflictSize, char *failure, size_t size);
+
 /* The function ``name`` of the inner library; NULL if it lacks it. */
 void *lookup(const char *name);
 

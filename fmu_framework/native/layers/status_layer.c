@@ -35,31 +35,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi2Functions.h"
+#include "inner2.h"
 #include "layer_common.h"
 
 #define MAX_CATEGORIES 16
 
-/* The functions of pythonfmu's library that are forwarded to. */
-typedef struct {
-    fmi2SetDebugLoggingTYPE *SetDebugLogging;
-    fmi2InstantiateTYPE *Instantiate;
-    fmi2FreeInstanceTYPE *FreeInstance;
-    fmi2SetupExperimentTYPE *SetupExperiment;
-    fmi2EnterInitializationModeTYPE *EnterInitializationMode;
-    fmi2ExitInitializationModeTYPE *ExitInitializationMode;
-    fmi2TerminateTYPE *Terminate;
-    fmi2ResetTYPE *Reset;
-    fmi2GetRealTYPE *GetReal;
-    fmi2GetIntegerTYPE *GetInteger;
-    fmi2GetBooleanTYPE *GetBoolean;
-    fmi2GetStringTYPE *GetString;
-    fmi2SetRealTYPE *SetReal;
-    fmi2SetIntegerTYPE *SetInteger;
-    fmi2SetBooleanTYPE *SetBoolean;
-    fmi2SetStringTYPE *SetString;
-    fmi2DoStepTYPE *DoStep;
-} InnerApi;
 
 /* The states of an FMI 2.0 co-simulation instance, one bit each so that a mask lists states. */
 enum {
@@ -79,6 +59,7 @@ static const char *const STATE_NAMES[N_STATES] = {"instantiated", "initializatio
 #define SETTABLE (INSTANTIATED | INITIALIZATION | STEP_COMPLETE)
 
 typedef struct {
+    const InnerApi *api;             /* pythonfmu's functions: in this process, or in a worker's */
     fmi2Component inner;
     fmi2CallbackFunctions importer;  /* the importer's callbacks, copied */
     fmi2CallbackFunctions own;       /* what the inner instance gets */
@@ -92,29 +73,42 @@ typedef struct {
     fmi2Real time;                   /* [s] where the next step must start: the end of the last one */
 } Layer;
 
-static int ready = 0;                       /* the inner library is loaded and api complete */
-static InnerApi api;
+static int ready = 0;                       /* the inner library is loaded and inProcess complete */
+static InnerApi inProcess;                  /* pythonfmu's library in this process */
 static char guid[128] = "";                 /* from the modelDescription.xml two folders up; "" if unread */
 
-/* Loads a Python and the inner library from the folder of this one, reading this FMU's GUID on
-   the way (no GUID, no check); returns an error text or NULL. The caller holds the loading lock. */
-static const char *loadInner(void) {
-    if (ready) return NULL;
+/* Finds this library and reads this FMU's GUID (no GUID, no check), once; returns an error text or
+   NULL. The caller holds the loading lock. */
+static const char *identifyFmu(void) {
     char *description;
     const char *problem = identify(&description);
     if (description) rootAttribute(description, "guid", guid, sizeof(guid));
     free(description);
+    return problem;
+}
+
+/* Loads a Python and the inner library from the folder of this one; returns an error text or
+   NULL. The caller holds the loading lock. */
+static const char *loadInner(void) {
+    if (ready) return NULL;
+    const char *problem = identifyFmu();
     if (problem || (problem = loadInnerLibrary("cannot load binaries/win64/pythonfmu-export.dll beside this one")))
         return problem;
-#define LOOKUP(name) if (!(api.name = (fmi2##name##TYPE *)lookup("fmi2" #name))) return "pythonfmu-export lacks fmi2" #name;
-    LOOKUP(SetDebugLogging) LOOKUP(Instantiate)
-    LOOKUP(FreeInstance) LOOKUP(SetupExperiment) LOOKUP(EnterInitializationMode)
+#define LOOKUP(name) if (!(inProcess.name = (fmi2##name##TYPE *)lookup("fmi2" #name))) return "pythonfmu-export lacks fmi2" #name;
+    LOOKUP(Instantiate) LOOKUP(FreeInstance) LOOKUP(SetupExperiment) LOOKUP(EnterInitializationMode)
     LOOKUP(ExitInitializationMode) LOOKUP(Terminate) LOOKUP(Reset) LOOKUP(GetReal)
     LOOKUP(GetInteger) LOOKUP(GetBoolean) LOOKUP(GetString) LOOKUP(SetReal) LOOKUP(SetInteger)
     LOOKUP(SetBoolean) LOOKUP(SetString) LOOKUP(DoStep)
 #undef LOOKUP
     ready = 1;
     return NULL;
+}
+
+const InnerApi *localApi(const char **problem) {
+    lockLoading();
+    *problem = loadInner();
+    unlockLoading();
+    return *problem ? NULL : &inProcess;
 }
 
 static int categoryEnabled(const Layer *l, fmi2String category) {
@@ -170,7 +164,7 @@ static void innerLogger(fmi2ComponentEnvironment env, fmi2String instanceName, f
 /* fmi2OK if the instance may take ``function`` in its state, else the refusal (fmi2Error). */
 static fmi2Status allowed(Layer *l, const char *function, int mask) {
     l->errorLogged = 0;
-    if (pythonGone())
+    if (l->api == &inProcess && pythonGone())
         return refuse(l, function, "refused: the Python this FMU runs in has been finalized (by the host) or the FMU's "
                       "library is being unloaded; no call can reach the model now, only fmi2FreeInstance");
     if (l->state & mask) return fmi2OK;
@@ -208,21 +202,30 @@ static void freeCategories(Layer *l) {
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* Which of pythonfmu's tables an instance is to use (chooseProcess), under the loading lock; NULL,
+   and why in ``failure``, if there is none. */
+static const InnerApi *chooseApi(char *conflict, size_t conflictSize, char *failure, size_t size) {
+    const char *problem = identifyFmu();
+    if (problem) {
+        snprintf(failure, size, "cannot load the Python FMU library: %s", problem);
+        return NULL;
+    }
+    int separate = chooseProcess(loadInner, conflict, conflictSize, failure, size);
+    return separate < 0 ? NULL : separate ? &remoteApi : &inProcess;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String resourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     if (!functions) return NULL;
     const char *name = instanceName ? instanceName : "";
-    /* one lock for every FMU of the process, held through pythonfmu's instantiation: its library
-       creates its Python state on the first one, unguarded */
+    /* one lock for every FMU of the process, held through pythonfmu's instantiation in this
+       process: its library creates its Python state on the first one, unguarded */
     lockLoading();
-    const char *problem = loadInner();
-    char failure[2 * MAX_MESSAGE];
-    if (problem) {
-        snprintf(failure, sizeof(failure), "cannot load the Python FMU library: %s", problem);
-        problem = failure;
-    }
-    if (!problem && pythonGone())
+    char failure[2 * MAX_MESSAGE], conflict[2 * MAX_MESSAGE] = "";
+    const InnerApi *api = chooseApi(conflict, sizeof(conflict), failure, sizeof(failure));
+    const char *problem = api ? NULL : failure;
+    if (!problem && api == &inProcess && pythonGone())
         problem = "the Python this FMU runs in has been finalized (by the host); it cannot be instantiated again "
                   "in this process";
     if (!problem && !instanceName) problem = "instanceName is NULL; it must be a string";
@@ -244,26 +247,41 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free(l);
         return NULL;
     }
-    char text[2 * MAX_MESSAGE];
-    if (loggingOn) {
+    char text[3 * MAX_MESSAGE];
+    if (conflict[0]) {
+        snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: runs in a worker process of its own, since it cannot "
+                 "run in this one: %s", modelIdentifier, name, conflict);
+        emit(functions, name, fmi2Warning, "logStatusWarning", text);
+    }
+    if (api == &inProcess && loggingOn) {
         snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: runs in %s", modelIdentifier, name, python);
         emit(functions, name, fmi2OK, "logAll", text);
     }
-    if (exitGuardProblem[0]) {
+    if (api == &inProcess && exitGuardProblem[0]) {
         snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: %s", modelIdentifier, name, exitGuardProblem);
         emit(functions, name, fmi2Warning, "logStatusWarning", text);
     }
+    l->api = api;
     l->importer = *functions;
     l->own = *functions;
     l->own.logger = innerLogger;
     l->own.componentEnvironment = l;
     l->loggingOn = loggingOn ? 1 : 0;
-    l->inner = api.Instantiate(instanceName, fmuType, fmuGUID, resourceLocation, &l->own, visible, fmi2True);
-    unlockLoading();
+    if (api == &inProcess) {
+        l->inner = api->Instantiate(instanceName, fmuType, fmuGUID, resourceLocation, &l->own, visible, fmi2True);
+        unlockLoading();
+    } else { /* a worker process brings up its own Python: other instances need not wait for it */
+        unlockLoading();
+        l->inner = api->Instantiate(instanceName, fmuType, fmuGUID, resourceLocation, &l->own, visible, fmi2True);
+    }
     if (!l->inner) {
         free(l->instanceName);
         free(l);
         return NULL;
+    }
+    if (api->Where && loggingOn) {
+        snprintf(text, sizeof(text), "%s '%s': fmi2Instantiate: runs in %s", modelIdentifier, name, api->Where(l->inner));
+        emit(functions, name, fmi2OK, "logAll", text);
     }
     l->errorLogged = 0;
     l->state = INSTANTIATED;
@@ -276,7 +294,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
    instance that initialized and was not terminated is terminated first. */
 static void endRun(Layer *l) {
     if (l->state & (INITIALIZATION | STEP_COMPLETE | STEP_FAILED)) {
-        settle(l, "fmi2Terminate", api.Terminate(l->inner));
+        settle(l, "fmi2Terminate", l->api->Terminate(l->inner));
         if (l->state != FATAL) l->state = TERMINATED;
     }
 }
@@ -287,11 +305,15 @@ void fmi2FreeInstance(fmi2Component c) {
     /* After an exception pythonfmu 0.7 has released its Python objects without forgetting them,
        and its fmi2FreeInstance would release them again (the heap is corrupted, the host crashes
        later). Its small C++ instance is left allocated instead, as it is when the interpreter
-       is gone (its objects went with it). */
-    if (!pythonGone()) {
+       is gone (its objects went with it); a worker process is ended with it. */
+    if (l->api != &inProcess) {
+        endRun(l);
+        if (l->state != FATAL) l->api->FreeInstance(l->inner);
+        else l->api->Abandon(l->inner);
+    } else if (!pythonGone()) {
         endRun(l);
         lockLoading();
-        if (l->state != FATAL) api.FreeInstance(l->inner);
+        if (l->state != FATAL) l->api->FreeInstance(l->inner);
         unlockLoading();
     }
     freeCategories(l);
@@ -329,7 +351,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     if (!experimentAllowed(startTime, stopTimeDefined, stopTime, reason, sizeof(reason)))
         return refuse(l, "fmi2SetupExperiment", "%s", reason);
     fmi2Status status = settle(l, "fmi2SetupExperiment",
-                               api.SetupExperiment(l->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
+                               l->api->SetupExperiment(l->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
     if (status <= fmi2Warning) l->startTime = startTime;
     return status;
 }
@@ -343,19 +365,19 @@ static fmi2Status move(Layer *l, const char *function, fmi2Status status, int ne
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     BEGIN(EnterInitializationMode, INSTANTIATED)
-    return move(l, "fmi2EnterInitializationMode", api.EnterInitializationMode(l->inner), INITIALIZATION);
+    return move(l, "fmi2EnterInitializationMode", l->api->EnterInitializationMode(l->inner), INITIALIZATION);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     BEGIN(ExitInitializationMode, INITIALIZATION)
     /* refused (e.g. a testbed that does not answer): the instance stays in initialization mode */
     l->time = l->startTime;
-    return move(l, "fmi2ExitInitializationMode", api.ExitInitializationMode(l->inner), STEP_COMPLETE);
+    return move(l, "fmi2ExitInitializationMode", l->api->ExitInitializationMode(l->inner), STEP_COMPLETE);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     BEGIN(Terminate, STEP_COMPLETE | STEP_FAILED)
-    fmi2Status status = settle(l, "fmi2Terminate", api.Terminate(l->inner));
+    fmi2Status status = settle(l, "fmi2Terminate", l->api->Terminate(l->inner));
     if (status != fmi2Fatal) l->state = TERMINATED;
     return status;
 }
@@ -364,7 +386,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     BEGIN(Reset, LIVE)
     endRun(l);
     if (l->state == FATAL) return fmi2Fatal;
-    fmi2Status status = move(l, "fmi2Reset", api.Reset(l->inner), INSTANTIATED);
+    fmi2Status status = move(l, "fmi2Reset", l->api->Reset(l->inner), INSTANTIATED);
     if (l->state == INSTANTIATED) l->startTime = 0.0;
     return status;
 }
@@ -378,7 +400,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
         for (size_t i = 0; i < nvr; i++)                                                                   \
             if (vr[i] == STATE_REFERENCE)                                                                  \
                 return refuse(l, "fmi2" #name, "vr[%zu] = %u is no variable of this FMU", i, vr[i]);       \
-        return settle(l, "fmi2" #name, api.name(l->inner, vr, nvr, value));                                 \
+        return settle(l, "fmi2" #name, l->api->name(l->inner, vr, nvr, value));                                 \
     }
 
 ACCESS(GetReal, GETTABLE, fmi2Real)
@@ -396,7 +418,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     char reason[MAX_MESSAGE];
     if (!stepAllowed(l->time, currentCommunicationPoint, communicationStepSize, NULL, reason, sizeof(reason)))
         return refuse(l, "fmi2DoStep", "%s", reason);
-    fmi2Status status = settle(l, "fmi2DoStep", api.DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
+    fmi2Status status = settle(l, "fmi2DoStep", l->api->DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
                                                           noSetFMUStatePriorToCurrentPoint));
     if (status <= fmi2Warning)
         l->time = currentCommunicationPoint + communicationStepSize;
@@ -438,7 +460,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
                       snapshotProblem(*FMUstate, 2, guid));
     fmi2ValueReference vr = STATE_REFERENCE;
     fmi2String text = NULL;
-    fmi2Status status = settle(l, "fmi2GetFMUstate", api.GetString(l->inner, &vr, 1, &text));
+    fmi2Status status = settle(l, "fmi2GetFMUstate", l->api->GetString(l->inner, &vr, 1, &text));
     if (status > fmi2Warning) return status;
     const int integers[SNAPSHOT_NUMBERS] = {l->state};
     const double reals[SNAPSHOT_NUMBERS] = {l->startTime, l->time};
@@ -456,7 +478,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     const Snapshot *snapshot = (const Snapshot *)FMUstate;
     fmi2ValueReference vr = STATE_REFERENCE;
     fmi2String text = snapshot->text;
-    fmi2Status status = settle(l, "fmi2SetFMUstate", api.SetString(l->inner, &vr, 1, &text));
+    fmi2Status status = settle(l, "fmi2SetFMUstate", l->api->SetString(l->inner, &vr, 1, &text));
     if (status <= fmi2Warning) {
         l->state = snapshot->integers[0];
         l->startTime = snapshot->reals[0];

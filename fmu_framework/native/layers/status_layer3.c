@@ -59,7 +59,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi3Functions.h"
+#include "inner3.h"
 #include "layer_common.h"
 
 #define MAX_CATEGORIES 16
@@ -68,40 +68,6 @@
 #define MODE_REFERENCE 4294967294u
 enum { MODEL_EVENT_MODE = 1, MODEL_CONTINUOUS_TIME = 2 };
 
-/* The functions of pythonfmu3's library that are forwarded to. */
-typedef struct {
-    fmi3InstantiateModelExchangeTYPE *InstantiateModelExchange;
-    fmi3InstantiateCoSimulationTYPE *InstantiateCoSimulation;
-    fmi3FreeInstanceTYPE *FreeInstance;
-    fmi3EnterInitializationModeTYPE *EnterInitializationMode;
-    fmi3ExitInitializationModeTYPE *ExitInitializationMode;
-    fmi3EnterEventModeTYPE *EnterEventMode;
-    fmi3TerminateTYPE *Terminate;
-    fmi3ResetTYPE *Reset;
-    fmi3GetFloat64TYPE *GetFloat64;
-    fmi3GetInt32TYPE *GetInt32;
-    fmi3GetInt64TYPE *GetInt64;
-    fmi3GetUInt64TYPE *GetUInt64;
-    fmi3GetBooleanTYPE *GetBoolean;
-    fmi3GetStringTYPE *GetString;
-    fmi3SetFloat64TYPE *SetFloat64;
-    fmi3SetInt32TYPE *SetInt32;
-    fmi3SetInt64TYPE *SetInt64;
-    fmi3SetUInt64TYPE *SetUInt64;
-    fmi3SetBooleanTYPE *SetBoolean;
-    fmi3SetStringTYPE *SetString;
-    fmi3UpdateDiscreteStatesTYPE *UpdateDiscreteStates;
-    fmi3EnterContinuousTimeModeTYPE *EnterContinuousTimeMode;
-    fmi3SetTimeTYPE *SetTime;
-    fmi3SetContinuousStatesTYPE *SetContinuousStates;
-    fmi3GetContinuousStateDerivativesTYPE *GetContinuousStateDerivatives;
-    fmi3GetEventIndicatorsTYPE *GetEventIndicators;
-    fmi3GetContinuousStatesTYPE *GetContinuousStates;
-    fmi3GetNominalsOfContinuousStatesTYPE *GetNominalsOfContinuousStates;
-    fmi3GetNumberOfEventIndicatorsTYPE *GetNumberOfEventIndicators;
-    fmi3GetNumberOfContinuousStatesTYPE *GetNumberOfContinuousStates;
-    fmi3DoStepTYPE *DoStep;
-} InnerApi;
 
 /* The states of an FMI 3.0 instance, one bit each so that a mask lists states. */
 enum {
@@ -140,6 +106,7 @@ typedef struct {
 } Variable;
 
 typedef struct {
+    const InnerApi *api;                  /* pythonfmu3's functions: in this process, or in a worker's */
     fmi3Instance inner;
     fmi3InstanceEnvironment environment;  /* the importer's */
     fmi3LogMessageCallback logMessage;    /* the importer's; may be NULL */
@@ -159,8 +126,8 @@ typedef struct {
     size_t nx, nz;                        /* ME: the inner's numbers of continuous states and event indicators */
 } Layer;
 
-static int ready = 0;                        /* the inner library is loaded and api complete */
-static InnerApi api;
+static int ready = 0;                        /* the inner library is loaded and inProcess complete */
+static InnerApi inProcess;                   /* pythonfmu3's library in this process */
 static char token[256] = "";                 /* from the modelDescription.xml two folders up; "" if unread */
 static int declared = ANY;                   /* the interfaces it declares (both if unread) */
 static Variable *variables = NULL;           /* its variables, by value reference; NULL if unread */
@@ -250,7 +217,7 @@ static const char *loadInner(void) {
     if ((problem = loadInnerLibrary("cannot load binaries/x86_64-windows/pythonfmu-export.dll beside this one")))
         return problem;
 #define LOOKUP(name) \
-    if (!(api.name = (fmi3##name##TYPE *)lookup("fmi3" #name))) return "pythonfmu-export lacks fmi3" #name;
+    if (!(inProcess.name = (fmi3##name##TYPE *)lookup("fmi3" #name))) return "pythonfmu-export lacks fmi3" #name;
     LOOKUP(InstantiateModelExchange) LOOKUP(InstantiateCoSimulation) LOOKUP(FreeInstance)
     LOOKUP(EnterInitializationMode) LOOKUP(ExitInitializationMode) LOOKUP(EnterEventMode) LOOKUP(Terminate)
     LOOKUP(Reset) LOOKUP(GetFloat64) LOOKUP(GetInt32) LOOKUP(GetInt64) LOOKUP(GetUInt64) LOOKUP(GetBoolean)
@@ -262,6 +229,25 @@ static const char *loadInner(void) {
 #undef LOOKUP
     ready = 1;
     return NULL;
+}
+
+const InnerApi *localApi(const char **problem) {
+    lockLoading();
+    *problem = loadInner();
+    unlockLoading();
+    return *problem ? NULL : &inProcess;
+}
+
+/* Which of pythonfmu3's tables an instance is to use (chooseProcess), under the loading lock; NULL,
+   and why in ``failure``, if there is none. */
+static const InnerApi *chooseApi(char *conflict, size_t conflictSize, char *failure, size_t size) {
+    const char *problem = identifyFmu();
+    if (problem) {
+        snprintf(failure, size, "cannot load the Python FMU library: %s", problem);
+        return NULL;
+    }
+    int separate = chooseProcess(loadInner, conflict, conflictSize, failure, size);
+    return separate < 0 ? NULL : separate ? &remoteApi : &inProcess;
 }
 
 /* --- logging --- */
@@ -314,7 +300,7 @@ static void innerLogger(fmi3InstanceEnvironment environment, fmi3Status status, 
 /* fmi3OK if the instance may take ``function`` in its state and interface, else the refusal. */
 static fmi3Status allowed(Layer *l, const char *function, int mask, int kinds) {
     l->errorLogged = 0;
-    if (pythonGone())
+    if (l->api == &inProcess && pythonGone())
         return refuse(l, function, "refused: the Python this FMU runs in has been finalized (by the host) or the FMU's "
                       "library is being unloaded; no call can reach the model now, only fmi3FreeInstance");
     if (l->state == FATAL)
@@ -368,29 +354,29 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
                           fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                           fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage, const char *problem) {
     const char *name = instanceName ? instanceName : "";
-    /* one lock for every FMU of the process, held through pythonfmu3's instantiation: its library
-       creates its Python state on the first one, unguarded */
+    /* one lock for every FMU of the process, held through pythonfmu3's instantiation in this
+       process: its library creates its Python state on the first one, unguarded */
     lockLoading();
-    const char *failure = loadInner();
-    char reason[2 * MAX_MESSAGE];
-    int tokenProblem = 0;
-    if (failure) {
-        snprintf(reason, sizeof(reason), "cannot load the Python FMU library: %s", failure);
+    char reason[2 * MAX_MESSAGE], conflict[2 * MAX_MESSAGE] = "";
+    const InnerApi *api = chooseApi(conflict, sizeof(conflict), reason, sizeof(reason));
+    int failed = !api, tokenProblem = 0;
+    if (failed) {
         problem = reason;
-    } else if (pythonGone()) {
-        failure = problem = "the Python this FMU runs in has been finalized (by the host); it cannot be instantiated "
-                            "again in this process";
+    } else if (api == &inProcess && pythonGone()) {
+        failed = 1;
+        problem = "the Python this FMU runs in has been finalized (by the host); it cannot be instantiated again in "
+                  "this process";
     }
-    if (!failure && (!instanceName || !instanceName[0]))
+    if (!failed && (!instanceName || !instanceName[0]))
         problem = "instanceName is NULL or empty; it must be a non-empty string";
-    else if (!failure && !(declared & kind))
+    else if (!failed && !(declared & kind))
         problem = kind == CS ? "this FMU declares no <CoSimulation> interface"
                              : "this FMU declares no <ModelExchange> interface";
-    else if (!failure && token[0] && (!instantiationToken || strcmp(instantiationToken, token) != 0)) {
+    else if (!failed && token[0] && (!instantiationToken || strcmp(instantiationToken, token) != 0)) {
         problem = "the instantiation token is not this FMU's: the importer read the modelDescription.xml of another "
                   "build of the FMU; import the FMU again";
         tokenProblem = 1;
-    } else if (!failure && !problem && !resourcePath)
+    } else if (!failed && !problem && !resourcePath)
         problem = "resourcePath is NULL; this FMU runs its Python model from its resources folder";
     char files[MAX_MESSAGE];
     if (!problem) problem = instanceProblem(instanceName, resourcePath, 0, files, sizeof(files));
@@ -408,42 +394,55 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
         emit(logMessage, environment, fmi3Error, "logStatusError", text);
         return NULL;
     }
-    char text[2 * MAX_MESSAGE];
-    if (loggingOn) {
+    char text[3 * MAX_MESSAGE];
+    if (conflict[0]) {
+        snprintf(text, sizeof(text), "%s '%s': %s: runs in a worker process of its own, since it cannot run in this "
+                 "one: %s", modelIdentifier, name, function, conflict);
+        emit(logMessage, environment, fmi3Warning, "logStatusWarning", text);
+    }
+    if (api == &inProcess && loggingOn) {
         snprintf(text, sizeof(text), "%s '%s': %s: runs in %s", modelIdentifier, name, function, python);
         emit(logMessage, environment, fmi3OK, "logAll", text);
     }
-    if (exitGuardProblem[0]) {
+    if (api == &inProcess && exitGuardProblem[0]) {
         snprintf(text, sizeof(text), "%s '%s': %s: %s", modelIdentifier, name, function, exitGuardProblem);
         emit(logMessage, environment, fmi3Warning, "logStatusWarning", text);
     }
+    l->api = api;
     l->environment = environment;
     l->logMessage = logMessage;
     l->kind = kind;
     l->loggingOn = loggingOn ? 1 : 0;
     l->state = INSTANTIATED;
+    /* a worker process brings up its own Python: other instances need not wait for it */
+    if (api != &inProcess) unlockLoading();
     /* the inner instance always logs, to this layer */
     if (kind == ME)
-        l->inner = api.InstantiateModelExchange(instanceName, instantiationToken, resourcePath, visible, fmi3True, l,
-                                                innerLogger);
+        l->inner = api->InstantiateModelExchange(instanceName, instantiationToken, resourcePath, visible, fmi3True, l,
+                                                 innerLogger);
     else
-        l->inner = api.InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible, fmi3True,
-                                               fmi3False, fmi3False, NULL, 0, l, innerLogger, NULL);
+        l->inner = api->InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible, fmi3True,
+                                                fmi3False, fmi3False, NULL, 0, l, innerLogger, NULL);
     if (l->inner && kind == ME) {
         /* the lengths of the state and indicator arrays, which pythonfmu3 does not check */
-        fmi3Status status = settle(l, function, api.GetNumberOfContinuousStates(l->inner, &l->nx));
-        if (status <= fmi3Warning) status = settle(l, function, api.GetNumberOfEventIndicators(l->inner, &l->nz));
+        fmi3Status status = settle(l, function, api->GetNumberOfContinuousStates(l->inner, &l->nx));
+        if (status <= fmi3Warning) status = settle(l, function, api->GetNumberOfEventIndicators(l->inner, &l->nz));
         if (status > fmi3Warning) {
             refuse(l, function, "cannot ask the model for its numbers of continuous states and event indicators");
-            if (l->state != FATAL) api.FreeInstance(l->inner); /* else left allocated: see fmi3FreeInstance */
+            if (l->state != FATAL) api->FreeInstance(l->inner); /* else left allocated: see fmi3FreeInstance */
+            else if (api->Abandon) api->Abandon(l->inner);
             l->inner = NULL;
         }
     }
-    unlockLoading();
+    if (api == &inProcess) unlockLoading();
     if (!l->inner) {
         free(l->instanceName);
         free(l);
         return NULL;
+    }
+    if (api->Where && loggingOn) {
+        snprintf(text, sizeof(text), "%s '%s': %s: runs in %s", modelIdentifier, name, function, api->Where(l->inner));
+        emit(logMessage, environment, fmi3OK, "logAll", text);
     }
     l->errorLogged = 0;
     return l;
@@ -505,7 +504,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
    instance that initialized and was not terminated is terminated first. */
 static void endRun(Layer *l) {
     if (l->state & RUNNING) {
-        settle(l, "fmi3Terminate", api.Terminate(l->inner));
+        settle(l, "fmi3Terminate", l->api->Terminate(l->inner));
         if (l->state != FATAL) l->state = TERMINATED;
     }
 }
@@ -518,10 +517,14 @@ void fmi3FreeInstance(fmi3Instance instance) {
        queue (the heap is corrupted, the host crashes later). Its small C++ instance is left
        allocated instead, as it is when the interpreter is gone (its objects went with it). */
     l->errorLogged = 0;
-    if (!pythonGone()) {
+    if (l->api != &inProcess) { /* a worker process is ended with it */
+        endRun(l);
+        if (l->state != FATAL) l->api->FreeInstance(l->inner);
+        else l->api->Abandon(l->inner);
+    } else if (!pythonGone()) {
         endRun(l);
         lockLoading();
-        if (l->state != FATAL) api.FreeInstance(l->inner); /* flushes the model's last messages to this layer */
+        if (l->state != FATAL) l->api->FreeInstance(l->inner); /* flushes the model's last messages to this layer */
         unlockLoading();
     }
     freeCategories(l);
@@ -569,7 +572,7 @@ static fmi3Status move(Layer *l, const char *function, fmi3Status status, int ne
     if (status <= fmi3Warning && (next == EVENT_MODE || next == CONTINUOUS_TIME)) {
         const fmi3ValueReference reference = MODE_REFERENCE;
         const fmi3Int32 mode = next == EVENT_MODE ? MODEL_EVENT_MODE : MODEL_CONTINUOUS_TIME;
-        status = worse(status, settle(l, function, api.SetInt32(l->inner, &reference, 1, &mode, 1)));
+        status = worse(status, settle(l, function, l->api->SetInt32(l->inner, &reference, 1, &mode, 1)));
     }
     if (status <= fmi3Warning) l->state = next;
     return status;
@@ -582,13 +585,13 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     if (!experimentAllowed(startTime, stopTimeDefined, stopTime, reason, sizeof(reason)))
         return refuse(l, "fmi3EnterInitializationMode", "%s", reason);
     fmi3Status status = settle(l, "fmi3EnterInitializationMode",
-                               api.EnterInitializationMode(l->inner, toleranceDefined, tolerance, startTime,
+                               l->api->EnterInitializationMode(l->inner, toleranceDefined, tolerance, startTime,
                                                            stopTimeDefined, stopTime));
     /* pythonfmu3 passes no start time to the model (nor calls its setup_experiment): the layer tells it */
     if (status <= fmi3Warning) {
         const fmi3ValueReference reference = START_TIME_REFERENCE;
         status = worse(status, settle(l, "fmi3EnterInitializationMode",
-                                      api.SetFloat64(l->inner, &reference, 1, &startTime, 1)));
+                                      l->api->SetFloat64(l->inner, &reference, 1, &startTime, 1)));
     }
     if (status <= fmi3Warning) {
         l->state = INITIALIZATION;
@@ -602,13 +605,13 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     BEGIN(ExitInitializationMode, INITIALIZATION, ANY)
     /* refused (e.g. a testbed that does not answer): the instance stays in initialization mode */
-    return move(l, "fmi3ExitInitializationMode", api.ExitInitializationMode(l->inner),
+    return move(l, "fmi3ExitInitializationMode", l->api->ExitInitializationMode(l->inner),
                 l->kind == ME ? EVENT_MODE : STEP_MODE);
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
     BEGIN(Terminate, EVENT_MODE | CONTINUOUS_TIME | STEP_MODE, ANY)
-    fmi3Status status = settle(l, "fmi3Terminate", api.Terminate(l->inner));
+    fmi3Status status = settle(l, "fmi3Terminate", l->api->Terminate(l->inner));
     if (status != fmi3Fatal) l->state = TERMINATED;
     return status;
 }
@@ -617,7 +620,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     BEGIN(Reset, LIVE, ANY)
     endRun(l);
     if (l->state == FATAL) return fmi3Fatal;
-    fmi3Status status = move(l, "fmi3Reset", api.Reset(l->inner), INSTANTIATED);
+    fmi3Status status = move(l, "fmi3Reset", l->api->Reset(l->inner), INSTANTIATED);
     if (l->state == INSTANTIATED) {
         l->discarded = 0;
         l->startTime = l->time = l->earliest = 0.0;
@@ -666,7 +669,7 @@ static fmi3Status checkStrings(Layer *l, const fmi3String values[], size_t nValu
                                          values != NULL, nValues);                                         \
         if (checked == fmi3OK) checked = (extra);                                                          \
         if (checked != fmi3OK || nValueReferences == 0) return checked;                                    \
-        return settle(l, "fmi3" #name, api.name(l->inner, valueReferences, nValueReferences, values, nValues)); \
+        return settle(l, "fmi3" #name, l->api->name(l->inner, valueReferences, nValueReferences, values, nValues)); \
     }
 
 ACCESS(GetFloat64, GETTABLE, fmi3Float64, T_FLOAT64, fmi3OK)
@@ -702,7 +705,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     /* pythonfmu3 writes only terminateSimulation (if the model's result has it) and lastSuccessfulTime */
     fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
     fmi3Float64 reached = currentCommunicationPoint;
-    fmi3Status status = settle(l, "fmi3DoStep", api.DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
+    fmi3Status status = settle(l, "fmi3DoStep", l->api->DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
                                                           noSetFMUStatePriorToCurrentPoint, &event, &terminate,
                                                           &early, &reached));
     if (status <= fmi3Warning) {
@@ -724,14 +727,14 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     BEGIN(EnterEventMode, CONTINUOUS_TIME, ME)
-    fmi3Status status = move(l, "fmi3EnterEventMode", api.EnterEventMode(l->inner), EVENT_MODE);
+    fmi3Status status = move(l, "fmi3EnterEventMode", l->api->EnterEventMode(l->inner), EVENT_MODE);
     if (l->state == EVENT_MODE) l->earliest = l->time; /* no going back over an event */
     return status;
 }
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
     BEGIN(EnterContinuousTimeMode, EVENT_MODE, ME)
-    return move(l, "fmi3EnterContinuousTimeMode", api.EnterContinuousTimeMode(l->inner), CONTINUOUS_TIME);
+    return move(l, "fmi3EnterContinuousTimeMode", l->api->EnterContinuousTimeMode(l->inner), CONTINUOUS_TIME);
 }
 
 /* pythonfmu3 reads the model's result under other names than its own Fmi3UpdateDiscreteStatesResult
@@ -754,7 +757,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     fmi3Boolean defined = fmi3False;
     fmi3Float64 next = 0.0;
     fmi3Status status = settle(l, "fmi3UpdateDiscreteStates",
-                               api.UpdateDiscreteStates(l->inner, &update, &terminate, &nominals, &values, &defined,
+                               l->api->UpdateDiscreteStates(l->inner, &update, &terminate, &nominals, &values, &defined,
                                                         &next));
     *discreteStatesNeedUpdate = update ? fmi3True : fmi3False;
     *terminateSimulation = terminate ? fmi3True : fmi3False;
@@ -785,7 +788,7 @@ fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
     if (time < l->earliest - 1e-12 * fmax(1.0, fabs(l->earliest)))
         return refuse(l, "fmi3SetTime", "time = %.16g s is before %.16g s, the start time or the time of the last "
                       "fmi3EnterEventMode: time cannot go back over an event", time, l->earliest);
-    fmi3Status status = settle(l, "fmi3SetTime", api.SetTime(l->inner, time));
+    fmi3Status status = settle(l, "fmi3SetTime", l->api->SetTime(l->inner, time));
     if (status <= fmi3Warning) l->time = time;
     return status;
 }
@@ -811,7 +814,7 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 cont
             return refuse(l, "fmi3SetContinuousStates", "continuousStates[%zu] = %g; a state must be a finite number",
                           i, continuousStates[i]);
     if (nContinuousStates == 0) return fmi3OK;
-    return settle(l, "fmi3SetContinuousStates", api.SetContinuousStates(l->inner, continuousStates, nContinuousStates));
+    return settle(l, "fmi3SetContinuousStates", l->api->SetContinuousStates(l->inner, continuousStates, nContinuousStates));
 }
 
 /* The model's arrays: forwarded in their states, with the length checked. */
@@ -821,7 +824,7 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 cont
         if (checkLength(l, "fmi3" #name, #array, array, #count, count, expected, what) != fmi3OK)          \
             return fmi3Error;                                                                              \
         if (count == 0) return fmi3OK;                                                                     \
-        return settle(l, "fmi3" #name, api.name(l->inner, array, count));                                  \
+        return settle(l, "fmi3" #name, l->api->name(l->inner, array, count));                                  \
     }
 
 ARRAY(GetContinuousStateDerivatives, derivatives, nContinuousStates, l->nx, "continuous states")
@@ -834,7 +837,7 @@ ARRAY(GetEventIndicators, eventIndicators, nEventIndicators, l->nz, "event indic
     fmi3Status fmi3##name(fmi3Instance instance, size_t *argument) {                                       \
         BEGIN(name, LIVE, ME)                                                                              \
         if (!argument) return refuse(l, "fmi3" #name, #argument " is NULL");                               \
-        return settle(l, "fmi3" #name, api.name(l->inner, argument));                                      \
+        return settle(l, "fmi3" #name, l->api->name(l->inner, argument));                                      \
     }
 
 NUMBER(GetNumberOfContinuousStates, nContinuousStates)
@@ -869,7 +872,7 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
                       snapshotProblem(*FMUState, 3, token));
     fmi3ValueReference vr = STATE_REFERENCE;
     fmi3String text = NULL;
-    fmi3Status status = settle(l, "fmi3GetFMUState", api.GetString(l->inner, &vr, 1, &text, 1));
+    fmi3Status status = settle(l, "fmi3GetFMUState", l->api->GetString(l->inner, &vr, 1, &text, 1));
     if (status > fmi3Warning) return status;
     const int integers[SNAPSHOT_NUMBERS] = {l->state, l->discarded, l->stopTimeDefined};
     const double reals[SNAPSHOT_NUMBERS] = {l->startTime, l->stopTime, l->time, l->earliest};
@@ -887,7 +890,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     const Snapshot *snapshot = (const Snapshot *)FMUState;
     fmi3ValueReference vr = STATE_REFERENCE;
     fmi3String text = snapshot->text;
-    fmi3Status status = settle(l, "fmi3SetFMUState", api.SetString(l->inner, &vr, 1, &text, 1));
+    fmi3Status status = settle(l, "fmi3SetFMUState", l->api->SetString(l->inner, &vr, 1, &text, 1));
     if (status <= fmi3Warning) {
         l->state = snapshot->integers[0];
         l->discarded = snapshot->integers[1];

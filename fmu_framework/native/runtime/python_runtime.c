@@ -112,6 +112,7 @@ static char tried[8192];   /* the places tried, one line each */
 static size_t triedUsed;
 static int triedCount;
 static IsInitializedFn *chosenAlive; /* Py_IsInitialized of the Python found */
+static int conflicting;               /* the last refusal was of a Python already in the process */
 
 static void note(const char *format, ...) {
     if (triedUsed + 8 >= sizeof(tried)) return;
@@ -513,6 +514,7 @@ static const char *join(const Present *present, const char *binaryFolder, char *
     if (strstr(present->api.getVersion(), "free-threading")) {
         snprintf(reason, sizeof(reason), "this FMU needs a CPython with the GIL; the process already runs the "
                  "free-threaded CPython %s from %s", version, present->where);
+        conflicting = 1;
         return reason;
     }
     int wrong = record.packed[0] ? minor != record.packedMinor : minor < 0 || (record.oldest && minor < record.oldest);
@@ -523,6 +525,7 @@ static const char *join(const Present *present, const char *binaryFolder, char *
         else
             snprintf(reason, sizeof(reason), "this FMU needs CPython 3.%d or newer; the process already runs %s "
                      "from %s", record.oldest, version, present->where);
+        conflicting = 1;
         return reason;
     }
     GilEnsureFn *ensure = (GilEnsureFn *)dlsym(present->handle, "PyGILState_Ensure");
@@ -580,6 +583,7 @@ static const char *join(const Present *present, const char *binaryFolder, char *
         snprintf(reason, sizeof(reason), "this FMU needs CPython's default ABI; the process already runs %s with ABI "
                  "flags '%s' from %s", version, flags, present->where);
         problem = reason;
+        conflicting = 1;
     }
     void *path = getObject("path"); /* borrowed */
     for (int i = 0; i < nPaths && !problem; i++) {
@@ -695,8 +699,10 @@ static const char *ensure(const char *binaryFolder, char *chosen, size_t size) {
         /* a second Python beside this one would take over none of its symbols: this one or none */
         started = tryLibrary(binaryFolder, "the libpython already loaded in this process", present.where, NULL, chosen,
                              size, message, sizeof(message));
-        if (started == 0)
+        if (started == 0) {
             snprintf(message, sizeof(message), "the process has a libpython loaded that cannot be used:%s", tried);
+            conflicting = 1;
+        }
     } else {
         const char *named = getenv(PYTHON_VARIABLE);
         if (named && *named) {
@@ -961,9 +967,12 @@ const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size, Py
     triedCount = 0;
     tried[0] = '\0';
     chosenAlive = NULL;
+    conflicting = 0;
     const char *problem = ensure(binaryFolder, chosen, size);
     alive->initialized = problem ? NULL : chosenAlive;
     alive->thisThread = problem ? NULL : (ThisThreadStateFn *)symbolBeside((void *)chosenAlive,
                                                                            "PyGILState_GetThisThreadState");
     return problem;
 }
+
+int pythonConflict(void) { return conflicting; }
