@@ -3,7 +3,7 @@
  *
  * Why shared memory and a futex (an event on Windows): a crane step makes six calls, and a call
  * through a pipe or a socket costs two system calls and a copy each way. Here an answer that
- * comes within SPIN_NS is seen without any system call, and a side that waits longer sleeps
+ * comes within HOST_SPIN_NS is seen without any system call, and a side that waits longer sleeps
  * until the other wakes it; it is woken only if it sleeps, so a busy exchange makes none.
  *
  * Lifetimes. The worker dies with its host: it holds the read end of a pipe whose only write end
@@ -44,7 +44,13 @@
 extern char **environ;
 #endif
 
-#define SPIN_NS 50000     /* an answer is spun for this long before sleeping: a crane step's calls take less */
+/* How long a side spins before it sleeps [ns]. The host spins for an answer while its worker
+   works: a crane step's calls take less. A worker spins only briefly for the next call: with two
+   FMUs' workers and the host on two cores, a worker that spun between its calls took the core
+   the other worker needed (bench/separate_process.py: E1 through the master 4.4 times the
+   in-process run with 50 us, 2 to 3 times with 5 us). */
+#define HOST_SPIN_NS 50000
+#define WORKER_SPIN_NS 5000
 #define POLL_MS 20        /* a sleeping host looks this often whether its worker still lives */
 #define END_SECONDS 5.0   /* a worker asked to end is killed after this long */
 
@@ -125,13 +131,13 @@ static void wakeOn(volatile uint32_t *word, intptr_t event) {
    other side to wake this one. */
 static int await(volatile uint32_t *word, uint32_t seen, volatile uint32_t *sleeps, intptr_t event,
                  int (*alive)(void *), void *context) {
-    uint64_t start = nowNs();
+    uint64_t start = nowNs(), spin = alive ? HOST_SPIN_NS : WORKER_SPIN_NS;
     do {
         for (int i = 0; i < 64; i++) {
             if (load(word) != seen) return 1;
             relax();
         }
-    } while (nowNs() - start < SPIN_NS);
+    } while (nowNs() - start < spin);
     for (;;) {
         store(sleeps, 1);
         if (load(word) != seen) {
@@ -166,6 +172,7 @@ struct Channel {
     double timeout;        /* [s] of one call, 0: none */
     uint64_t deadline;     /* [ns] of the pending call */
     int gone;              /* the worker died or was killed: every call fails */
+    volatile uint32_t busy; /* a call is under way (FMI allows one at a time per instance) */
     int reaped;
     char death[2 * CHANNEL_TEXT + 512];
 #ifdef _WIN32
@@ -273,12 +280,27 @@ static int answering(void *context) {
     return 1;
 }
 
+static int exchange(Channel *c, int function, Relay *relay, void *context, const char **death);
+
 int channelCall(Channel *c, int function, Relay *relay, void *context, const char **death) {
-    Shared *s = c->shared;
     if (c->gone) {
         *death = c->death;
         return -1;
     }
+    /* two threads in one instance would take each other's answers and wait for ever */
+    if (__atomic_exchange_n(&c->busy, 1, __ATOMIC_ACQUIRE)) {
+        relay(context, 3, "logStatusError", "refused: another call of this instance is under way on another thread; "
+              "FMI allows one call at a time per instance");
+        return 3;
+    }
+    int status = exchange(c, function, relay, context, death);
+    __atomic_store_n(&c->busy, 0, __ATOMIC_RELEASE);
+    return status;
+}
+
+/* channelCall's exchange of messages, the call's own alone. */
+static int exchange(Channel *c, int function, Relay *relay, void *context, const char **death) {
+    Shared *s = c->shared;
     s->function = function;
     s->kind = ASK_CALL;
     c->deadline = nowNs() + (uint64_t)(c->timeout * 1e9);
@@ -357,6 +379,11 @@ double channelTimeout(char *error, size_t size) {
 
 #ifdef _WIN32
 Channel *channelOpen(const char *worker, const char *library, double timeout, char *error, size_t size) {
+    if (strlen(library) >= sizeof(((Shared *)0)->library)) {
+        snprintf(error, size, "the path of the FMU's binary is longer than the %zu bytes a worker is handed",
+                 sizeof(((Shared *)0)->library) - 1);
+        return NULL;
+    }
     Channel *c = (Channel *)calloc(1, sizeof(Channel));
     if (!c) {
         snprintf(error, size, "no memory for the channel to a worker process");
@@ -475,6 +502,11 @@ static int spawn(pid_t *pid, const char *worker, int shared, int lifeline) {
 }
 
 Channel *channelOpen(const char *worker, const char *library, double timeout, char *error, size_t size) {
+    if (strlen(library) >= sizeof(((Shared *)0)->library)) {
+        snprintf(error, size, "the path of the FMU's binary is longer than the %zu bytes a worker is handed",
+                 sizeof(((Shared *)0)->library) - 1);
+        return NULL;
+    }
     Channel *c = (Channel *)calloc(1, sizeof(Channel));
     if (!c) {
         snprintf(error, size, "no memory for the channel to a worker process");
@@ -512,10 +544,12 @@ Channel *channelOpen(const char *worker, const char *library, double timeout, ch
     }
     int failed = spawn(&c->pid, worker, fd, life[0]);
     struct stat info;
-    if (failed == EACCES && stat(worker, &info) == 0 && !(info.st_mode & S_IXUSR)) {
+    if (failed == EACCES && stat(worker, &info) == 0) {
         /* an importer that unzips without the files' modes (FMPy, Python's zipfile) leaves the worker
-           not executable: it is this FMU's own file, in the folder the importer made for it */
-        if (chmod(worker, info.st_mode | ((info.st_mode & 0444) >> 2)) == 0) failed = spawn(&c->pid, worker, fd, life[0]);
+           not executable: it is this FMU's own file, in the folder the importer made for it (another
+           thread's instance may have just done so: then only the start is tried again) */
+        if (info.st_mode & S_IXUSR || chmod(worker, info.st_mode | ((info.st_mode & 0444) >> 2)) == 0)
+            failed = spawn(&c->pid, worker, fd, life[0]);
     }
     if (failed) {
         failure(error, size, "cannot start the worker process", worker, failed);
