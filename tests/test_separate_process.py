@@ -257,6 +257,20 @@ def test_the_builds_default_the_variable_over_it_and_its_bad_values(fmus, tmp_pa
         assert len(said) == 1 and f"{name} is '{value}'" in said[0], said
 
 
+def test_the_build_option_and_the_fmus_command_make_it_the_default(tmp_path):
+    import zipfile
+    import build_fmus
+    built = build_fmus.build_all(tmp_path / "built", ["CranePlant"], log=lambda line: None, separate_process=True)
+    done = cosim("fmus", "CranePlant", "--separate-process", "--out", tmp_path / "copied")
+    assert done.returncode == 0, done.stderr
+    assert "each instance in a process of its own" in done.stdout
+    for path in (built["CranePlant"], tmp_path / "copied" / "CranePlant.fmu"):
+        with zipfile.ZipFile(path) as fmu:
+            assert fmu.read("resources/separate-process.txt").startswith(b"1\n")
+            assert "binaries/linux64/gantry-crane-fmus-worker" in fmu.namelist()
+        assert "runs in a worker process of its own (pid " in _instantiated(path)[0]
+
+
 def _instantiated(path, instantiates=True):
     """The messages of an instantiation of ``path`` with logging on (freed again)."""
     from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
