@@ -127,6 +127,19 @@ def test_e1_through_fmpy_with_fmu_state_across_the_boundary_equals_the_in_proces
     assert abs(second[-1, 0] - 0.6) < 0.01
 
 
+def test_the_fmi3_plant_as_model_exchange_in_a_worker_process_equals_it_in_process(fmus3, monkeypatch):
+    """fmpy's own solver over the FMI 3.0 plant's model exchange interface: states, derivatives
+    and event indicators cross the boundary at every evaluation."""
+    from fmpy import simulate_fmu
+    runs = {}
+    for separate in ("0", "1"):
+        monkeypatch.setenv(VARIABLE, separate)
+        runs[separate] = simulate_fmu(fmus3["CranePlant"], fmi_type="ModelExchange", stop_time=2.0,
+                                      output_interval=0.01, start_values={"F_a": 5.0})
+    assert len(runs["1"]) == 201 and runs["1"].tobytes() == runs["0"].tobytes()
+    assert runs["1"]["x"][-1] > 0.1  # the cart moved
+
+
 @pytest.fixture(scope="module")
 def misbehaving(tmp_path_factory):
     """tests/misbehaving/ as an FMU, extracted: (folder, GUID, value references)."""
