@@ -39,6 +39,10 @@ PARALLEL = 2
 TIMEOUT = 120
 DEADLINE = 100
 VALGRIND_TIMEOUT = 1200
+#: memcheck as the exit tests use it (here and tests/test_exit.py): what they judge is its invalid
+#: reads, writes and frees, so it tracks no undefined values and checks no leaks at exit (a
+#: quarter of its time)
+VALGRIND_OPTIONS = ("--error-limit=no", "--num-callers=30", "--undef-value-errors=no", "--leak-check=no")
 VARIABLE = "GANTRY_CRANE_FMUS_PYTHON"
 #: the unprivileged user the unreadable-files cases run as (nobody)
 NOBODY = 65534
@@ -802,7 +806,7 @@ def _stripped_valgrind(w):
         raise Unavailable("valgrind is not installed (Debian: apt-get install valgrind)")
     plan = _instantiate(w, [w.stripped()], "--log", "--init", check=_guard_check)
     plan.command[plan.command.index("--deadline") + 1] = str(VALGRIND_TIMEOUT - 60)
-    plan.command = [valgrind, "--error-limit=no", "--num-callers=30", *plan.command]
+    plan.command = [valgrind, *VALGRIND_OPTIONS, *plan.command]
     plan.env = {**plan.env, "PYTHONMALLOC": "malloc"}  # CPython's blocks as valgrind sees them
     plan.timeout = VALGRIND_TIMEOUT
     plan.valgrind = True

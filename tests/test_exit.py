@@ -18,6 +18,7 @@ import pytest
 from fmpy import extract, read_model_description
 
 from conftest import c_host_environment
+from host_torture import VALGRIND_OPTIONS
 
 VALGRIND = shutil.which("valgrind")
 pytestmark = pytest.mark.skipif(VALGRIND is None, reason="valgrind is not installed (Debian: apt-get install valgrind)")
@@ -46,7 +47,7 @@ DRIVER = textwrap.dedent("""
 
 def _valgrind(arguments, env):
     """Runs ``arguments`` under memcheck; returns (the process, its report)."""
-    command = [VALGRIND, "--error-limit=no", "--num-callers=30", *arguments]
+    command = [VALGRIND, *VALGRIND_OPTIONS, *arguments]
     # a guard against a hang only: valgrind runs the process 20 to 50 times slower
     done = subprocess.run(command, capture_output=True, text=True, env={**env, "PYTHONMALLOC": "malloc"},
                           timeout=3600)

@@ -1,4 +1,4 @@
-"""The FMUs run where only fmpy and numpy are installed: no pythonfmu, no project packages."""
+"""The FMUs run where only fmpy and what it imports are installed: no pythonfmu, no project packages."""
 import json
 import os
 import subprocess
@@ -19,13 +19,25 @@ print(json.dumps({"theta": float(swing["theta"][-1]), "F": float(force["F"][-1])
 """
 
 
+#: what fmpy's simulate_fmu imports, at the versions of the venv the tests run in
+PACKAGES = ("fmpy", "numpy", "attrs", "lxml")
+
+
 @pytest.fixture(scope="module")
 def bare_python(tmp_path_factory):
-    """A virtual environment with fmpy and numpy only."""
+    """A virtual environment with fmpy and what it imports only, installed by this venv's pip
+    without fmpy's other dependencies (cmake, jinja2, nbformat ...: 20 s of installing that a
+    simulation does not use)."""
+    import importlib.metadata
+    import sys
     where = tmp_path_factory.mktemp("bare-venv")
-    venv.create(where, with_pip=True)
+    venv.create(where, with_pip=False)
     python = where / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
-    subprocess.run([python, "-m", "pip", "install", "--quiet", "fmpy", "numpy"], check=True)
+    site = subprocess.run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    pins = [f"{name}=={importlib.metadata.version(name)}" for name in PACKAGES]
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--disable-pip-version-check",
+                    "--target", site, *pins], check=True)
     return python
 
 
