@@ -182,8 +182,8 @@ def test_a_worker_that_aborts_segfaults_exits_or_hangs_ends_its_instance_and_the
                           capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     lines = [line for line in done.stdout.splitlines() if line.startswith(("step ", "alive "))]  # not fmpy's log
-    # at == 0.01 s: steps 0 and 1 are fine, step 2 misbehaves and is fatal, step 3 is refused
-    assert lines[:4] == ["step 0 ok", "step 1 ok", "step 2 status 4", "step 3 status 3"], done.stdout
+    # at == 0.01 s: steps 0 and 1 are fine, step 2 misbehaves, and it and every later call are fatal
+    assert lines[:4] == ["step 0 ok", "step 1 ok", "step 2 status 4", "step 3 status 4"], done.stdout
     assert lines[4].startswith("alive "), done.stdout
     assert said in done.stdout + done.stderr, done.stdout[-3000:]
     assert not _workers(folder=folder)  # none left, not even a zombie: the host reaped it

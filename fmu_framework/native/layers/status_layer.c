@@ -168,6 +168,14 @@ static fmi2Status allowed(Layer *l, const char *function, int mask) {
         return refuse(l, function, "refused: the Python this FMU runs in has been finalized (by the host) or the FMU's "
                       "library is being unloaded; no call can reach the model now, only fmi2FreeInstance");
     if (l->state & mask) return fmi2OK;
+    if (l->state == FATAL && l->api != &inProcess) { /* its worker is gone, or holds a released model */
+        char text[MAX_MESSAGE];
+        snprintf(text, sizeof(text), "%s '%s': %s: refused: the instance ended with fmi2Fatal (see the log); only "
+                 "fmi2FreeInstance can be called now, which ends its worker process", modelIdentifier, l->instanceName,
+                 function);
+        forward(l, fmi2Fatal, "logStatusFatal", text);
+        return fmi2Fatal;
+    }
     if (l->state == FATAL)
         return refuse(l, function, "refused: an earlier call ended with fmi2Fatal (see the log); only "
                       "fmi2FreeInstance can be called now, then instantiate the FMU anew");
@@ -325,7 +333,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[]) {
     Layer *l = (Layer *)c;
     if (!l) return fmi2Error;
-    if (allowed(l, "fmi2SetDebugLogging", LIVE) != fmi2OK) return fmi2Error;
+    fmi2Status allowedStatus = allowed(l, "fmi2SetDebugLogging", LIVE);
+    if (allowedStatus != fmi2OK) return allowedStatus;
     if (nCategories > MAX_CATEGORIES || (nCategories > 0 && !categories))
         return refuse(l, "fmi2SetDebugLogging", "%zu categories given%s; at most %d are taken", nCategories,
                       nCategories > 0 && !categories ? " as NULL" : "", MAX_CATEGORIES);
@@ -342,7 +351,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 #define BEGIN(name, mask)                                                \
     Layer *l = (Layer *)c;                                               \
     if (!l) return fmi2Error;                                            \
-    if (allowed(l, "fmi2" #name, mask) != fmi2OK) return fmi2Error;
+    fmi2Status allowedStatus = allowed(l, "fmi2" #name, mask);            \
+    if (allowedStatus != fmi2OK) return allowedStatus;
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {

@@ -303,6 +303,14 @@ static fmi3Status allowed(Layer *l, const char *function, int mask, int kinds) {
     if (l->api == &inProcess && pythonGone())
         return refuse(l, function, "refused: the Python this FMU runs in has been finalized (by the host) or the FMU's "
                       "library is being unloaded; no call can reach the model now, only fmi3FreeInstance");
+    if (l->state == FATAL && l->api != &inProcess) { /* its worker is gone, or holds a released model */
+        char text[MAX_MESSAGE];
+        snprintf(text, sizeof(text), "%s '%s': %s: refused: the instance ended with fmi3Fatal (see the log); only "
+                 "fmi3FreeInstance can be called now, which ends its worker process", modelIdentifier, l->instanceName,
+                 function);
+        forward(l, fmi3Fatal, "logStatusFatal", text);
+        return fmi3Fatal;
+    }
     if (l->state == FATAL)
         return refuse(l, function, "refused: an earlier call ended with fmi3Fatal (see the log); only "
                       "fmi3FreeInstance can be called now, then instantiate the FMU anew");
@@ -537,7 +545,8 @@ void fmi3FreeInstance(fmi3Instance instance) {
 #define BEGIN(name, mask, kinds)                                                  \
     Layer *l = (Layer *)instance;                                                 \
     if (!l) return fmi3Error;                                                     \
-    if (allowed(l, "fmi3" #name, mask, kinds) != fmi3OK) return fmi3Error;
+    fmi3Status allowedStatus = allowed(l, "fmi3" #name, mask, kinds);            \
+    if (allowedStatus != fmi3OK) return allowedStatus;
 
 /* Logging is switched here, never in pythonfmu3 (see the top of this file). As the standard
    defines it: with no categories loggingOn applies to all of them, else to the listed ones. */
