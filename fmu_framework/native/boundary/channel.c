@@ -189,6 +189,7 @@ Shared *channelShared(Channel *channel) { return channel->shared; }
 int channelPid(const Channel *channel) { return (int)channel->pid; }
 
 static void describeDeath(Channel *c, const char *how) {
+    c->shared->lastWords[sizeof(c->shared->lastWords) - 1] = c->shared->text[sizeof(c->shared->text) - 1] = '\0';
     const char *said = c->shared->lastWords[0] ? c->shared->lastWords : c->shared->text;
     snprintf(c->death, sizeof(c->death), "the worker process of this instance (pid %d) %s; %s%s%s", (int)c->pid, how,
              said[0] ? "its last message: \"" : "it left no message", said, said[0] ? "\"" : "");
@@ -311,6 +312,9 @@ static int exchange(Channel *c, int function, Relay *relay, void *context, const
             *death = c->death;
             return -1;
         }
+        /* the page is the worker's too, and a worker's bug may scribble on it: its texts are
+           read only within their fields */
+        s->category[sizeof(s->category) - 1] = s->text[sizeof(s->text) - 1] = '\0';
         if (s->kind != ANSWER_LOG) return s->status;
         relay(context, s->status, s->category, s->text);
         s->kind = ASK_CONTINUE;

@@ -73,11 +73,16 @@ int remotePutStrings(Shared *shared, size_t *at, const char *const values[], siz
     return 1;
 }
 
-void remoteTakeStrings(Shared *shared, size_t *at, const char *values[], size_t count) {
+int remoteTakeStrings(Shared *shared, size_t *at, const char *values[], size_t count) {
     for (size_t i = 0; i < count; i++) {
-        values[i] = (const char *)channelNext(shared, at, 0);
-        *at += strlen(values[i]) + 1;
+        const char *text = (const char *)channelNext(shared, at, 0);
+        size_t room = text ? CHANNEL_DATA - *at : 0, n = 0;
+        while (n < room && text[n]) n++;
+        if (n == room) return 0;
+        values[i] = text;
+        *at += n + 1;
     }
+    return 1;
 }
 
 int remoteAnswerStrings(Shared *shared, size_t at, const char *const values[], size_t count, uint64_t *start,

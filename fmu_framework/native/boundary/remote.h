@@ -45,8 +45,9 @@ void remoteRelease(RemoteEnd *end, int now);
 
 /* Strings as pieces of the page, one after another (a NULL one as empty): 0 if they do not fit. */
 int remotePutStrings(Shared *shared, size_t *at, const char *const values[], size_t count);
-/* Takes them back: ``values[i]`` point into the page. */
-void remoteTakeStrings(Shared *shared, size_t *at, const char *values[], size_t count);
+/* Takes them back: ``values[i]`` point into the page; 0 if one does not end within it (the worker
+   side's are its host's, the host's side's a worker's that may have scribbled on the page). */
+int remoteTakeStrings(Shared *shared, size_t *at, const char *values[], size_t count);
 /* The worker's answer of a getter of strings: ``values`` put after ``at``, where they start in
    ``*start``; STATUS_ERROR (logged) if they do not fit, else ``status``. */
 int remoteAnswerStrings(Shared *shared, size_t at, const char *const values[], size_t count, uint64_t *start,

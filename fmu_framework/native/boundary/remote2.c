@@ -156,7 +156,8 @@ static fmi2Status remoteGetString(fmi2Component c, const fmi2ValueReference vr[]
     s->integers[0] = nvr;
     fmi2Status status = call(c, GET_STRING, "fmi2GetString");
     at = (size_t)s->integers[1];
-    if (status <= fmi2Warning) remoteTakeStrings(s, &at, value, nvr);
+    if (status <= fmi2Warning && !remoteTakeStrings(s, &at, value, nvr))
+        return (fmi2Status)remoteTooLarge(c, "fmi2GetString", nvr);
     return status;
 }
 
@@ -254,8 +255,8 @@ static int dispatch(Shared *s, void *context) {
     case SET_STRING: {
         fmi2String *values = (fmi2String *)calloc(nvr ? nvr : 1, sizeof(fmi2String));
         if (!values) return fmi2Error;
-        remoteTakeStrings(s, &at, values, nvr);
-        fmi2Status status = w->api->SetString(w->inner, vr, nvr, values);
+        fmi2Status status = remoteTakeStrings(s, &at, values, nvr) ? w->api->SetString(w->inner, vr, nvr, values)
+                                                                    : fmi2Error;
         free(values);
         return status;
     }

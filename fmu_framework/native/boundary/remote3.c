@@ -199,7 +199,8 @@ static fmi3Status remoteGetString(fmi3Instance instance, const fmi3ValueReferenc
     s->integers[1] = nValues;
     fmi3Status status = call(instance, GET_STRING, "fmi3GetString");
     at = (size_t)s->integers[2];
-    if (status <= fmi3Warning) remoteTakeStrings(s, &at, values, nValues);
+    if (status <= fmi3Warning && !remoteTakeStrings(s, &at, values, nValues))
+        return tooLarge(instance, "fmi3GetString", nValues);
     return status;
 }
 
@@ -413,8 +414,8 @@ static int dispatch(Shared *s, void *context) {
     case SET_STRING: {
         fmi3String *values = (fmi3String *)calloc(count ? count : 1, sizeof(fmi3String));
         if (!values) return fmi3Error;
-        remoteTakeStrings(s, &at, values, count);
-        fmi3Status status = w->api->SetString(w->inner, vr, nvr, values, count);
+        fmi3Status status = remoteTakeStrings(s, &at, values, count)
+                                ? w->api->SetString(w->inner, vr, nvr, values, count) : fmi3Error;
         free(values);
         return status;
     }
