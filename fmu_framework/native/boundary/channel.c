@@ -315,8 +315,9 @@ static int exchange(Channel *c, int function, Relay *relay, void *context, const
         /* the page is the worker's too, and a worker's bug may scribble on it: its texts are
            read only within their fields */
         s->category[sizeof(s->category) - 1] = s->text[sizeof(s->text) - 1] = '\0';
-        if (s->kind != ANSWER_LOG) return s->status;
-        relay(context, s->status, s->category, s->text);
+        int status = s->status < 0 || s->status > 4 ? 4 : s->status; /* an FMI status, fatal if not one */
+        if (s->kind != ANSWER_LOG) return status;
+        relay(context, status, s->category, s->text);
         s->kind = ASK_CONTINUE;
     }
 }
