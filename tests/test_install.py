@@ -1,6 +1,7 @@
 """The project installed as a user installs it: a wheel and an sdist, each built by ``python -m
-build`` from the repository's files, installed into a fresh virtual environment of its own, and
-every command run from a folder outside the source tree with a fresh FMU cache.
+build`` from the repository's files and installed into a fresh virtual environment of its own
+(the sdist's installation holds the wheel's files byte for byte), and every command run from a
+folder outside the source tree with a fresh FMU cache.
 
 No network: each environment is made without pip and given a .pth file that names this suite's
 site-packages, so that the dependencies (and pip, setuptools) come from there; the install is
@@ -126,10 +127,26 @@ def _installed(site):
     return files
 
 
-@pytest.mark.parametrize("kind", ["wheel", "sdist"])
-def test_every_command_works_from_the_installed_package(dists, tmp_path, kind):
+def test_the_sdist_installs_the_wheels_files_byte_for_byte(dists, tmp_path):
+    """pip builds a wheel of its own from the sdist and installs it: every file of the packages
+    is the wheel's, byte for byte, so the commands run from the wheel's installation (below)
+    run from the sdist's as well."""
     wheel, sdist, _ = dists
-    python, site = _environment(tmp_path, wheel if kind == "wheel" else sdist)
+    installed = {}
+    for kind, dist in (("wheel", wheel), ("sdist", sdist)):
+        (tmp_path / kind).mkdir()
+        _, site = _environment(tmp_path / kind, dist)
+        # the packages' files and the declared commands; the scripts in bin/ name their venv's
+        # Python, and the compiled .pyc their folder
+        installed[kind] = {name: digest for name, digest in _installed(site).items()
+                           if not name.startswith("../") and not name.endswith(".pyc")
+                           and (".dist-info/" not in name or name.endswith("/entry_points.txt"))}
+    assert len(installed["wheel"]) > 100 and installed["sdist"] == installed["wheel"]
+
+
+def test_every_command_works_from_the_installed_package(dists, tmp_path):
+    wheel, _, _ = dists
+    python, site = _environment(tmp_path, wheel)
     # every package is the installed copy, none the source tree's
     where = subprocess.run([python, "-c", "import importlib, json; print(json.dumps({n: importlib.import_module(n)"
                             f".__file__ for n in {PACKAGES + ('build_fmus',)!r}}}))"],
