@@ -126,16 +126,34 @@ def all_types3_fmu(tmp_path_factory):
     return c_fmu(tmp_path_factory.mktemp("all-types3"), ALL_TYPES3, "AllTypes3")
 
 
+def _built_once(tmp_path_factory, name, build):
+    """``build(folder)``'s {model identifier: path}, built once in the session: pytest-xdist's
+    workers share the session's temporary root, and the first to ask builds while the others wait
+    (each built the same FMUs again before)."""
+    import json
+
+    from filelock import FileLock
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    record = root / f"{name}.json"
+    with FileLock(str(root / f"{name}.lock")):
+        if not record.exists():
+            record.write_text(json.dumps({model: str(path) for model, path in build(root / name).items()}))
+    return {model: Path(path) for model, path in json.loads(record.read_text()).items()}
+
+
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     """{model identifier: path} of freshly built FMUs."""
-    return build_fmus.build_all(tmp_path_factory.mktemp("fmus"), log=lambda line: None)
+    return _built_once(tmp_path_factory, "fmus", lambda folder: build_fmus.build_all(folder, log=lambda line: None))
 
 
 @pytest.fixture(scope="session")
 def fmus3(tmp_path_factory):
     """{model identifier: path} of freshly built FMI 3.0 FMUs (build_fmus.py --fmi 3)."""
-    return build_fmus.build_all(tmp_path_factory.mktemp("fmus3"), log=lambda line: None, fmi="3")
+    return _built_once(tmp_path_factory, "fmus3",
+                       lambda folder: build_fmus.build_all(folder, log=lambda line: None, fmi="3"))
 
 
 @pytest.fixture(scope="session")

@@ -410,7 +410,9 @@ def test_another_format_version_model_or_build_is_refused_by_its_header(units, f
         deserialize, data[:8] + (2).to_bytes(4, "little") + data[12:])
     assert "is of CraneFake, not of CranePlant" in plant.refused(
         deserialize, _forged(data, 16, b"CraneFake\0\0\0\0\0\0\0\0\0\0\0\0"))
-    assert "is of another build of CranePlant" in plant.refused(deserialize, _forged(data, 80, b"0"))
+    # a character of the GUID (the token) changed: to one it is not, whatever this build's is
+    assert "is of another build of CranePlant" in plant.refused(
+        deserialize, _forged(data, 80, b"1" if data[80:81] == b"0" else b"0"))
     _still_usable(plant, controller)
 
 
