@@ -45,6 +45,7 @@ import dataclasses
 import hashlib
 import importlib
 import importlib.metadata
+import py_compile
 import re
 import shutil
 import subprocess
@@ -203,6 +204,29 @@ def packed_sources(model_module, version=VERSIONS["2"]):
     files[f"{runtime_dir.name}/__init__.py"] = f'"""{runtime_dir.name}\'s runtime modules (MIT licence), packed by the build."""\n'
     files["__init__.py"] = ""
     return {path: relocate_imports(text, path.count("/") + 1, path) for path, text in files.items()}
+
+
+def bytecode(modules):
+    """{path in the FMU: .pyc} for ``modules`` ({path in the FMU: source bytes}): each compiled by
+    the Python of this build into the ``__pycache__`` beside it, as checked-hash bytecode.
+
+    An FMU's interpreter would otherwise compile every module of its model at each start (a
+    self-contained one writes no bytecode, and a plain one may not write into the FMU's folder):
+    37 ms of the 126 ms of CPU a C host takes to bring up a self-contained CranePlant. Checked
+    against the source's hash, a .pyc of a source changed since is not used; an interpreter of
+    another version looks for its own tag and compiles as before. Its file name is the module's
+    path in the FMU (the interpreter names the real path in tracebacks, and no folder of the build
+    machine is in it)."""
+    compiled = {}
+    with tempfile.TemporaryDirectory(prefix="bytecode_") as scratch:
+        for name, text in modules.items():
+            source, target = Path(scratch) / "module.py", Path(scratch) / "module.pyc"
+            source.write_bytes(text)
+            py_compile.compile(str(source), str(target), dfile=name, doraise=True,
+                               invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+            folder, _, file = name.rpartition("/")
+            compiled[f"{folder}/__pycache__/{file[:-3]}.{sys.implementation.cache_tag}.pyc"] = target.read_bytes()
+    return compiled
 
 
 def entry_module(unique, model_module, class_name):
@@ -451,6 +475,8 @@ def build_fmu(model_module, class_name, out_dir, log=print, fmi="2", self_contai
     contents[f"resources/{unique}_entry.py"] = entry.encode()
     for path in sorted(sources):
         contents[f"resources/{unique}/{path}"] = sources[path].encode()
+    contents.update(bytecode({name: text for name, text in contents.items()
+                              if name.startswith("resources/") and name.endswith(".py")}))
     readme_file = package_folder(model_module) / "README.md"
     if not readme_file.is_file():
         raise BuildError(f"{class_name}: {readme_file} is missing; an FMU's documentation/index.html is made from "
