@@ -89,8 +89,11 @@ def test_no_two_fmus_share_a_module_name(fmus):
         with zipfile.ZipFile(path) as archive:
             names = archive.namelist()
             slave_module = archive.read("resources/slavemodule.txt").decode().strip()
+        # the importable names on the resources folder's path (its __pycache__ is no module: the
+        # entry module's bytecode)
         top = {name.split("/")[1].removesuffix(".py") for name in names
-               if name.startswith("resources/") and not (name.count("/") == 1 and name.endswith(".txt"))}
+               if name.startswith("resources/") and not (name.count("/") == 1 and name.endswith(".txt"))
+               and not name.startswith("resources/__pycache__/")}
         assert slave_module in top
         assert all(t.startswith(model.lower() + "_") for t in top), top
         tops[model] = top
