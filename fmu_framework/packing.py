@@ -301,6 +301,9 @@ def probe(folder, model, fmi, token, step):
     command = [sys.executable, "-I", "-S", "-X", "utf8", str(Path(__file__).with_name("probe.py")), str(folder),
                model, fmi, token, repr(step)]
     environment = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON") and k != "LD_PRELOAD"}
+    # in the probe's own interpreter, whatever the user's environment or the FMU's default says: a
+    # model run in a worker process imports nothing the probe could see
+    environment["GANTRY_CRANE_FMUS_SEPARATE_PROCESS"] = "0"
     done = subprocess.run(command, capture_output=True, text=True, env=environment)
     if done.returncode != 0 or not done.stdout.startswith("initialized "):
         raise PackingError(f"running {model} to find the modules it imports failed (exit status "

@@ -284,6 +284,17 @@ def test_the_build_option_and_the_fmus_command_make_it_the_default(tmp_path):
         assert "runs in a worker process of its own (pid " in _instantiated(path)[0]
 
 
+def test_a_self_contained_fmu_built_to_run_apart_packs_what_its_model_imports(tmp_path, monkeypatch):
+    """The build finds the modules to pack by running the FMU: in its own interpreter, even with
+    the variable set and the FMU's default a worker process (a worker's imports it cannot see)."""
+    monkeypatch.setenv(VARIABLE, "1")
+    path = build_fmu("fmu_plant.crane_plant", "CranePlant", tmp_path, log=lambda line: None, self_contained=True,
+                     separate_process=True)
+    said = _instantiated(path)
+    assert "runs in a worker process of its own (pid " in said[0] and "the Python packed in this FMU" in said[0], said
+    assert not [line for line in said[1:] if "Error" in line or "No module" in line], said
+
+
 def _instantiated(path, instantiates=True):
     """The messages of an instantiation of ``path`` with logging on (freed again)."""
     from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
