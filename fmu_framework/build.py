@@ -305,26 +305,31 @@ def compile_status_layer(platform, destination, version=VERSIONS["2"]):
     compile_library(target, (path for path in version.native_sources if path.suffix == ".c"), destination, flags)
 
 
-def status_layer(platform, cache, version=VERSIONS["2"]):
-    """The compiled status layer for a platform, compiled once per source version into ``cache``."""
-    digest = hashlib.sha256(b"".join(path.read_bytes() for path in version.native_sources)
-                            + platform.encode() + " ".join(COMPILE_FLAGS).encode()).hexdigest()[:16]
-    path = cache / f"{version.layer.stem}-{platform}-{digest}{version.platforms[platform][1]}"
+def _compiled_once(cache, stem, platform, sources, extension, compile_into):
+    """``cache``/STEM-PLATFORM-DIGEST.EXT, made by ``compile_into(path)`` unless a compilation of
+    the same ``sources`` for the platform with the same flags is there already."""
+    digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources) + platform.encode()
+                            + " ".join(COMPILE_FLAGS).encode()).hexdigest()[:16]
+    path = cache / f"{stem}-{platform}-{digest}{extension}"
     if not path.exists():
-        compile_status_layer(platform, path, version)
+        compile_into(path)
     return path
 
 
+def status_layer(platform, cache, version=VERSIONS["2"]):
+    """The compiled status layer for a platform, compiled once per source version into ``cache``."""
+    return _compiled_once(cache, version.layer.stem, platform, version.native_sources, version.platforms[platform][1],
+                          lambda path: compile_status_layer(platform, path, version))
+
+
 def worker_program(platform, cache, version=VERSIONS["2"]):
-    """native/boundary/worker.c compiled for a platform, once per source version into ``cache``."""
+    """native/boundary/worker.c compiled for a platform, once per source version into ``cache``;
+    returns (the file, its name in binaries/<platform>/)."""
     target, suffix, flags, *_ = version.platforms[platform]
-    sources = (BOUNDARY / "worker.c", BOUNDARY / "channel.h")
-    digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources) + platform.encode()
-                            + " ".join(COMPILE_FLAGS).encode()).hexdigest()[:16]
     extension = ".exe" if suffix == ".dll" else ""
-    path = cache / f"{WORKER}-{platform}-{digest}{extension}"
-    if not path.exists():
-        compile_library(target, sources[:1], path, [flag for flag in flags if flag != "-fPIC"], program=True)
+    path = _compiled_once(cache, WORKER, platform, (BOUNDARY / "worker.c", BOUNDARY / "channel.h"), extension,
+                          lambda path: compile_library(target, [BOUNDARY / "worker.c"], path,
+                                                       [flag for flag in flags if flag != "-fPIC"], program=True))
     return path, f"{WORKER}{extension}"
 
 

@@ -382,8 +382,8 @@ double channelTimeout(char *error, size_t size) {
     return seconds;
 }
 
-#ifdef _WIN32
-Channel *channelOpen(const char *worker, const char *library, double timeout, char *error, size_t size) {
+/* What both platforms' channelOpen begin with: a channel of no worker yet; NULL and why. */
+static Channel *newChannel(const char *library, double timeout, char *error, size_t size) {
     if (strlen(library) >= sizeof(((Shared *)0)->library)) {
         snprintf(error, size, "the path of the FMU's binary is longer than the %zu bytes a worker is handed",
                  sizeof(((Shared *)0)->library) - 1);
@@ -395,6 +395,13 @@ Channel *channelOpen(const char *worker, const char *library, double timeout, ch
         return NULL;
     }
     c->timeout = timeout;
+    return c;
+}
+
+#ifdef _WIN32
+Channel *channelOpen(const char *worker, const char *library, double timeout, char *error, size_t size) {
+    Channel *c = newChannel(library, timeout, error, size);
+    if (!c) return NULL;
     SECURITY_ATTRIBUTES inherit = {sizeof(inherit), NULL, TRUE};
     c->mapping = CreateFileMappingW(INVALID_HANDLE_VALUE, &inherit, PAGE_READWRITE, 0, CHANNEL_BYTES, NULL);
     c->shared = c->mapping ? (Shared *)MapViewOfFile(c->mapping, FILE_MAP_ALL_ACCESS, 0, 0, CHANNEL_BYTES) : NULL;
@@ -507,17 +514,8 @@ static int spawn(pid_t *pid, const char *worker, int shared, int lifeline) {
 }
 
 Channel *channelOpen(const char *worker, const char *library, double timeout, char *error, size_t size) {
-    if (strlen(library) >= sizeof(((Shared *)0)->library)) {
-        snprintf(error, size, "the path of the FMU's binary is longer than the %zu bytes a worker is handed",
-                 sizeof(((Shared *)0)->library) - 1);
-        return NULL;
-    }
-    Channel *c = (Channel *)calloc(1, sizeof(Channel));
-    if (!c) {
-        snprintf(error, size, "no memory for the channel to a worker process");
-        return NULL;
-    }
-    c->timeout = timeout;
+    Channel *c = newChannel(library, timeout, error, size);
+    if (!c) return NULL;
     c->lifeline = -1;
     int fd = (int)syscall(SYS_memfd_create, "gantry-crane-fmus-channel", 1u /* MFD_CLOEXEC */);
     if (fd < 0) { /* a kernel before 3.17: a file in /dev/shm, unlinked at once (its descriptor is handed on) */
