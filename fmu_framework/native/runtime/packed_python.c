@@ -20,8 +20,11 @@
  * search path of exactly the packed standard library and its extension modules. UTF-8 mode makes
  * the file-system and standard-stream encodings UTF-8 whatever the host's locale, so the packed
  * codecs are always the ones needed. An installed Python starts in the Python configuration, as
- * its own command would (its environment variables and site-packages count), with its home where
- * the layer found it, in UTF-8 mode. Neither installs signal handlers nor sets the process's
+ * its own command would (its environment variables count), with its home where the layer found
+ * it, in UTF-8 mode, but without the site module: an FMU imports nothing but the standard library
+ * and its own resources, so the installation's site-packages and their .pth files (code that
+ * any package installed there runs at every start) can neither break nor slow it; they cost a
+ * C host a third of an FMU's start here. Neither installs signal handlers nor sets the process's
  * locale: the host keeps its own.
  */
 #define PY_SSIZE_T_CLEAN
@@ -97,6 +100,7 @@ EXPORT const char *gantryStartPython(Lookup *lookup, int isolated, const char *h
     } else {
         PyConfig_InitPythonConfig_(&config);
         config.parse_argv = 0;
+        config.site_import = 0;
     }
     config.install_signal_handlers = 0;
     if (home) {
