@@ -18,6 +18,8 @@ pythonfmu or pythonfmu3 makes.
 """
 
 import json
+import operator
+import sys
 
 #: the value reference through which the status layer reads and writes a model's FMU state (a
 #: String: ``Model.snapshot``'s text); no modelDescription declares it, and the layers refuse an
@@ -223,24 +225,20 @@ class Model:
                           f"{self.FMI_TYPES[variable.kind]}, not {fmi_type}")
         return variable
 
-    def refresh(self):
-        """Compute the outputs if an input, a parameter or the state changed since the last time."""
+    # An importer asks for the same value references at every step. The checks that depend on
+    # the references alone (known, of the right type, settable in this mode) are therefore done
+    # once per list of references and the answer kept as a plan: for a get, a getter of the
+    # attributes; for a set, the attribute names and each value's bounds. A call with a plan only
+    # converts and compares its values; a refused value takes the checked path, which logs it.
+    # Enumerations and Strings, whose checks are not a range, always take the checked path.
+    def _read(self, references, fmi_type, convert):
         if self._stale:
             self.compute_outputs()
             self._stale = False
-
-    # An importer asks for the same value references at every step. The checks that depend on
-    # the references alone (known, of the right type, settable in this mode) are therefore done
-    # once per list of references and the answer kept as a plan: the attribute names and, for
-    # a set, each variable's range check. A call with a plan only converts and range-checks its
-    # values; a refused value takes the checked path, which logs it. Enumerations, stored by
-    # item name, always take the checked path.
-    def _read(self, references, fmi_type, convert):
-        self.refresh()
-        names = self._plans.get((fmi_type, *references))
-        if names is None:
+        getter = self._plans.get((fmi_type, *references))
+        if getter is None:
             return self._read_checked(references, fmi_type, convert)
-        return [convert(getattr(self, name)) for name in names]
+        return list(map(convert, getter(self)))
 
     def _read_checked(self, references, fmi_type, convert):
         values, plan = [], []
@@ -257,18 +255,21 @@ class Model:
                 plan.append(variable.name)
             else:
                 plan = None
-        if plan is not None:
-            self._plans[(fmi_type, *references)] = plan
+        if plan:
+            # attrgetter of one name gives the value itself, of several a tuple
+            single = operator.attrgetter(*plan)
+            self._plans[(fmi_type, *references)] = single if len(plan) > 1 else lambda model: (single(model),)
         return values
 
     def _write(self, references, values, fmi_type, convert):
         plan = self._plans.get((fmi_type, self.mode, *references))
         if plan is None:
             return self._write_checked(references, values, fmi_type, convert)
-        names, problems = plan
-        converted = [convert(value) for value in values]
-        if any(problem(value) for problem, value in zip(problems, converted)):
-            return self._write_checked(references, values, fmi_type, convert)
+        names, lows, highs = plan
+        converted = list(map(convert, values))
+        for low, value, high in zip(lows, converted, highs):
+            if not low <= value <= high:
+                return self._write_checked(references, values, fmi_type, convert)
         for name, value in zip(names, converted):
             setattr(self, name, value)
         self._stale = True
@@ -282,7 +283,7 @@ class Model:
                 self.refuse(f"{self.FMI}Set{fmi_type}: {refusal}")
                 plan = None
                 continue
-            if plan is not None and variable.kind != "Enumeration":
+            if plan is not None and variable.kind not in ("Enumeration", "String"):
                 plan.append(variable)
             else:
                 plan = None
@@ -293,8 +294,8 @@ class Model:
                 continue
             self._store(variable, value)
             self._stale = True
-        if plan is not None:
-            self._plans[(fmi_type, self.mode, *references)] = ([v.name for v in plan], [v.problem for v in plan])
+        if plan:
+            self._plans[(fmi_type, self.mode, *references)] = ([v.name for v in plan], *zip(*map(_bounds, plan)))
 
     def _settable(self, reference, fmi_type):
         variable = self._variable(reference, fmi_type)
@@ -319,6 +320,18 @@ _SNAPSHOT_KEYS = ("model", "mode", "stale", "variables", "attributes")
 MODES = ("instantiated", "initialization", "step", "event", "continuous", "terminated")
 #: the Python type of each kind's value in a snapshot (an Enumeration is held by its item name)
 _TYPES = {"Real": float, "Integer": int, "Boolean": bool, "String": str, "Enumeration": str}
+
+
+def _bounds(variable):
+    """(low, high) such that ``low <= value <= high`` exactly when ``variable.problem(value)`` is
+    None, for a converted value of a Real, an Integer or a Boolean: a Real's bounds are clipped
+    to the finite floats, so that the comparisons refuse NaN and the infinities as
+    ``math.isfinite`` does."""
+    if variable.kind == "Real":
+        return max(variable.min, -sys.float_info.max), min(variable.max, sys.float_info.max)
+    if variable.kind == "Integer":
+        return variable.min, variable.max
+    return False, True  # a Boolean: any bool
 
 
 def _excerpt(value, width=80):
