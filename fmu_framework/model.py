@@ -20,6 +20,8 @@ pythonfmu or pythonfmu3 makes.
 import json
 import operator
 import sys
+import threading
+import weakref
 
 #: the value reference through which the status layer reads and writes a model's FMU state (a
 #: String: ``Model.snapshot``'s text); no modelDescription declares it, and the layers refuse an
@@ -63,6 +65,10 @@ class Model:
     NO_SNAPSHOT = ""
     STEP_SIZE = 0.005  # the paper's control period [s], the DefaultExperiment's step
     STOP_TIME = 20.0   # the paper's run length [s]
+    #: each instance, as it is made, for the status layer, which calls its getter, setter and
+    #: do_step itself (native/layers/model_calls.c): the thread's identity -> a weak reference,
+    #: taken by the layer once pythonfmu's instantiation (or reset) on that thread returns
+    _made = {}
 
     def __init_subclass__(cls, **kwargs):
         """A variable is an attribute of the instance: its name must not hide a method."""
@@ -84,6 +90,7 @@ class Model:
             else:
                 setattr(self, variable.name, {"Real": 0.0, "Integer": 0}.get(variable.kind, variable.start))
             self._by_reference[self.register(variable)] = variable
+        Model._made[threading.get_ident()] = weakref.ref(self)
 
     # --- what a model implements -------------------------------------------------------------
     def compute_outputs(self):

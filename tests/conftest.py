@@ -115,6 +115,16 @@ def vendor3_fmu(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def misbehaving(tmp_path_factory):
+    """tests/misbehaving/ as an FMU, extracted: (folder, GUID, value references by name)."""
+    from fmpy import extract, read_model_description
+    from fmu_framework.build import build_fmu
+    path = build_fmu("misbehaving.models", "Misbehaving", tmp_path_factory.mktemp("misbehaving"), log=lambda line: None)
+    description = read_model_description(path)
+    return extract(path), description.guid, {v.name: v.valueReference for v in description.modelVariables}
+
+
+@pytest.fixture(scope="session")
 def all_types_fmu(tmp_path_factory):
     """tests/all_types/ as an FMU."""
     return c_fmu(tmp_path_factory.mktemp("all-types"), ALL_TYPES, "AllTypes")

@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import threading
 import time
 from pathlib import Path
@@ -140,36 +139,7 @@ def test_the_fmi3_plant_as_model_exchange_in_a_worker_process_equals_it_in_proce
     assert runs["1"]["x"][-1] > 0.1  # the cart moved
 
 
-@pytest.fixture(scope="module")
-def misbehaving(tmp_path_factory):
-    """tests/misbehaving/ as an FMU, extracted: (folder, GUID, value references)."""
-    path = build_fmu("misbehaving.models", "Misbehaving", tmp_path_factory.mktemp("misbehaving"), log=lambda line: None)
-    description = read_model_description(path)
-    return extract(path), description.guid, {v.name: v.valueReference for v in description.modelVariables}
-
-
-#: a Python host (fmpy) that steps the Misbehaving FMU, set to misbehave as argv[4] says, and
-#: lives on: it prints each step's outcome, frees the instance and then its own pid
-DRIVER = textwrap.dedent("""
-    import os, sys
-    from fmpy.fmi2 import FMU2Slave
-    from fmpy.fmi1 import FMICallException
-    folder, guid, how_vr, how = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-    slave = FMU2Slave(guid=guid, unzipDirectory=folder, modelIdentifier="Misbehaving", instanceName="m")
-    slave.instantiate(loggingOn=True)
-    slave.setInteger([how_vr], [how])
-    slave.setupExperiment(startTime=0.0)
-    slave.enterInitializationMode()
-    slave.exitInitializationMode()
-    for k in range(4):
-        try:
-            slave.doStep(k * 0.005, 0.005)
-            print("step", k, "ok", flush=True)
-        except FMICallException as failure:
-            print("step", k, "status", failure.status, flush=True)
-    slave.freeInstance()
-    print("alive", os.getpid(), flush=True)
-""")
+DRIVER = Path(__file__).parent / "misbehaving" / "driver.py"
 
 
 @pytest.mark.parametrize("how, said", [("abort", "signal 6 (SIGABRT"), ("segfault", "signal 11 (SIGSEGV"),
@@ -178,8 +148,8 @@ def test_a_worker_that_aborts_segfaults_exits_or_hangs_ends_its_instance_and_the
     folder, guid, vr = misbehaving
     from misbehaving.models import WAYS
     env = {**os.environ, VARIABLE: "1", TIMEOUT_VARIABLE: "2"}
-    done = subprocess.run([sys.executable, "-c", DRIVER, folder, guid, str(vr["how"]), str(WAYS.index(how) + 1)],
-                          capture_output=True, text=True, env=env, timeout=300)
+    done = subprocess.run([sys.executable, DRIVER, folder, guid, str(vr["how"]), str(WAYS.index(how) + 1),
+                           str(vr["y"])], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     lines = [line for line in done.stdout.splitlines() if line.startswith(("step ", "alive "))]  # not fmpy's log
     # at == 0.01 s: steps 0 and 1 are fine, step 2 misbehaves, and it and every later call are fatal

@@ -1,5 +1,5 @@
-"""Misbehaving: steps like any model until t >= ``at``, then ends its process, or never returns,
-in one of the ways a bug of a model's can (tests/test_separate_process.py runs it in a worker
+"""Misbehaving: steps like any model until t >= ``at``, then ends its process, never returns
+or raises, in one of the ways a bug of a model's can (tests/test_separate_process.py runs it in a worker
 process of its own, whose host must outlive it)."""
 import ctypes
 import os
@@ -9,13 +9,13 @@ import time
 from fmu_framework import model
 from fmu_framework.variables import Variable
 
-WAYS = ("abort", "segfault", "exit", "hang", "none")
+WAYS = ("abort", "segfault", "exit", "hang", "raise", "none")
 
 
 class Misbehaving(model.Model):
     """``y`` follows time; from ``at`` on, a step does what ``how`` names."""
 
-    description = "Steps like any model until t >= at, then aborts, segfaults, exits or hangs (a test model)"
+    description = "Steps like any model until t >= at, then aborts, segfaults, exits, hangs or raises (a test model)"
     SNAPSHOT = ("time",)
     VARIABLES = (
         Variable("y", "output", "the end of the last completed step", 0.0, "s"),
@@ -35,6 +35,10 @@ class Misbehaving(model.Model):
                 ctypes.string_at(0)
             elif self.how == "exit":
                 sys.exit(3)
+            elif self.how == "raise":
+                self.log_status(f"Misbehaving '{self.instance_name}': about to raise at t = {current_time:g} s",
+                                "warning")
+                raise RuntimeError(f"a bug of the model's at t = {current_time:g} s")
             else:
                 while True:
                     time.sleep(1.0)

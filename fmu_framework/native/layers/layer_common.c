@@ -75,6 +75,30 @@ int pythonGone(void) {
     return !(alive.thisThread && alive.thisThread());
 }
 
+void *pythonApi(const char *name) {
+    return alive.initialized ? pythonFunction((void *)alive.initialized, name) : NULL;
+}
+
+int resourcesLine(const char *name, char *out, size_t size) {
+#ifdef _WIN32
+    wchar_t path[MAX_PATH + 64];
+    if (!folderW[0] || _snwprintf(path, MAX_PATH + 64, L"%ls..\\..\\resources\\%hs", folderW, name) < 0) return 0;
+    FILE *file = _wfopen(path, L"rb");
+#else
+    char path[MAX_PATH_BYTES + 64];
+    if (!folder[0] || snprintf(path, sizeof(path), "%s../../resources/%s", folder, name) >= (int)sizeof(path)) return 0;
+    FILE *file = fopen(path, "rb");
+#endif
+    if (!file) return 0;
+    int read = fgets(out, (int)size, file) != NULL;
+    fclose(file);
+    if (!read) return 0;
+    size_t length = strcspn(out, "\r\n");
+    if (out[length] == '\0' && length + 1 == size) return 0; /* cut short */
+    out[length] = '\0';
+    return length > 0;
+}
+
 void *lookup(const char *name) {
 #ifdef _WIN32
     return (void *)GetProcAddress(innerLib, name);

@@ -66,6 +66,14 @@ int chooseProcess(const char *(*loadInner)(void), char *conflict, size_t conflic
 /* The function ``name`` of the inner library; NULL if it lacks it. */
 void *lookup(const char *name);
 
+/* The function ``name`` of the Python the inner library runs on, once loadInnerLibrary has
+   succeeded; NULL before, or if that Python has none. */
+void *pythonApi(const char *name);
+
+/* The first line of resources/``name`` of this FMU (two folders above the binary), without its
+   line end, into ``out``; 0 if it cannot be read or does not fit. */
+int resourcesLine(const char *name, char *out, size_t size);
+
 /* --- the XML of modelDescription.xml: enough to read attributes, without a parser --- */
 
 /* Whether ``c`` may be part of an XML name. */

@@ -36,6 +36,7 @@
 #include <string.h>
 
 #include "inner2.h"
+#include "model_calls.h"
 #include "layer_common.h"
 
 #define MAX_CATEGORIES 16
@@ -71,6 +72,7 @@ typedef struct {
     int state;
     fmi2Real startTime;              /* [s] from fmi2SetupExperiment */
     fmi2Real time;                   /* [s] where the next step must start: the end of the last one */
+    ModelCalls *calls;               /* the model object, for the calls of a step; NULL: through pythonfmu */
 } Layer;
 
 static int ready = 0;                       /* the inner library is loaded and inProcess complete */
@@ -159,6 +161,16 @@ static void innerLogger(fmi2ComponentEnvironment env, fmi2String instanceName, f
     (void)instanceName;
     if (status == fmi2Error) l->errorLogged = 1;
     if (status >= fmi2Warning || categoryEnabled(l, category)) forward(l, status, category, message ? message : "");
+}
+
+static void modelLog(void *environment, int status, const char *category, const char *message) {
+    innerLogger(environment, NULL, (fmi2Status)status, category, message);
+}
+
+/* The model object pythonfmu has just made on this thread, for the calls of every step
+   (model_calls.c). */
+static void adopt(Layer *l) {
+    l->calls = modelCallsAdopt(modelIdentifier, "get_real", "set_real", 0, modelLog, l);
 }
 
 /* fmi2OK if the instance may take ``function`` in its state, else the refusal (fmi2Error). */
@@ -277,6 +289,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     l->loggingOn = loggingOn ? 1 : 0;
     if (api == &inProcess) {
         l->inner = api->Instantiate(instanceName, fmuType, fmuGUID, resourceLocation, &l->own, visible, fmi2True);
+        if (l->inner) adopt(l);
         unlockLoading();
     } else { /* a worker process brings up its own Python: other instances need not wait for it */
         unlockLoading();
@@ -320,6 +333,7 @@ void fmi2FreeInstance(fmi2Component c) {
         else l->api->Abandon(l->inner);
     } else if (!pythonGone()) {
         endRun(l);
+        modelCallsRelease(l->calls);
         lockLoading();
         if (l->state != FATAL) l->api->FreeInstance(l->inner);
         unlockLoading();
@@ -398,11 +412,18 @@ fmi2Status fmi2Reset(fmi2Component c) {
     if (l->state == FATAL) return fmi2Fatal;
     fmi2Status status = move(l, "fmi2Reset", l->api->Reset(l->inner), INSTANTIATED);
     if (l->state == INSTANTIATED) l->startTime = 0.0;
+    if (l->api == &inProcess) { /* pythonfmu made a new model object */
+        modelCallsRelease(l->calls);
+        l->calls = NULL;
+        if (l->state == INSTANTIATED) adopt(l);
+    }
     return status;
 }
 
-/* Getters and setters: forwarded in their states, with the arrays checked. */
-#define ACCESS(name, mask, valueType)                                                                      \
+/* Getters and setters: forwarded in their states, with the arrays checked; Reals to the model
+   object itself where the layer has it. */
+#define VIA_PYTHONFMU(name) l->api->name(l->inner, vr, nvr, value)
+#define ACCESS(name, mask, valueType, forward)                                                             \
     fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, valueType value[]) { \
         BEGIN(name, mask)                                                                                  \
         if (nvr > 0 && (!vr || !value))                                                                    \
@@ -410,17 +431,19 @@ fmi2Status fmi2Reset(fmi2Component c) {
         for (size_t i = 0; i < nvr; i++)                                                                   \
             if (vr[i] == STATE_REFERENCE)                                                                  \
                 return refuse(l, "fmi2" #name, "vr[%zu] = %u is no variable of this FMU", i, vr[i]);       \
-        return settle(l, "fmi2" #name, l->api->name(l->inner, vr, nvr, value));                                 \
+        return settle(l, "fmi2" #name, forward);                                                           \
     }
 
-ACCESS(GetReal, GETTABLE, fmi2Real)
-ACCESS(GetInteger, GETTABLE, fmi2Integer)
-ACCESS(GetBoolean, GETTABLE, fmi2Boolean)
-ACCESS(GetString, GETTABLE, fmi2String)
-ACCESS(SetReal, SETTABLE, const fmi2Real)
-ACCESS(SetInteger, SETTABLE, const fmi2Integer)
-ACCESS(SetBoolean, SETTABLE, const fmi2Boolean)
-ACCESS(SetString, SETTABLE, const fmi2String)
+ACCESS(GetReal, GETTABLE, fmi2Real,
+       l->calls ? (fmi2Status)modelGet(l->calls, vr, nvr, value, "[getReal] PyObject_CallMethod") : VIA_PYTHONFMU(GetReal))
+ACCESS(GetInteger, GETTABLE, fmi2Integer, VIA_PYTHONFMU(GetInteger))
+ACCESS(GetBoolean, GETTABLE, fmi2Boolean, VIA_PYTHONFMU(GetBoolean))
+ACCESS(GetString, GETTABLE, fmi2String, VIA_PYTHONFMU(GetString))
+ACCESS(SetReal, SETTABLE, const fmi2Real,
+       l->calls ? (fmi2Status)modelSet(l->calls, vr, nvr, value, "[setReal] PyObject_CallMethod") : VIA_PYTHONFMU(SetReal))
+ACCESS(SetInteger, SETTABLE, const fmi2Integer, VIA_PYTHONFMU(SetInteger))
+ACCESS(SetBoolean, SETTABLE, const fmi2Boolean, VIA_PYTHONFMU(SetBoolean))
+ACCESS(SetString, SETTABLE, const fmi2String, VIA_PYTHONFMU(SetString))
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
@@ -428,8 +451,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     char reason[MAX_MESSAGE];
     if (!stepAllowed(l->time, currentCommunicationPoint, communicationStepSize, NULL, reason, sizeof(reason)))
         return refuse(l, "fmi2DoStep", "%s", reason);
-    fmi2Status status = settle(l, "fmi2DoStep", l->api->DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
-                                                          noSetFMUStatePriorToCurrentPoint));
+    int terminate; /* the slave of FMI 2.0 never asks */
+    fmi2Status status = settle(l, "fmi2DoStep", l->calls ? (fmi2Status)modelStep(l->calls, currentCommunicationPoint,
+                                                                                 communicationStepSize, &terminate,
+                                                                                 "[doStep] PyObject_CallMethod")
+                                             : l->api->DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
+                                                              noSetFMUStatePriorToCurrentPoint));
     if (status <= fmi2Warning)
         l->time = currentCommunicationPoint + communicationStepSize;
     else if (status == fmi2Discard)

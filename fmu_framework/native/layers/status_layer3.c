@@ -60,6 +60,7 @@
 #include <string.h>
 
 #include "inner3.h"
+#include "model_calls.h"
 #include "layer_common.h"
 
 #define MAX_CATEGORIES 16
@@ -124,6 +125,7 @@ typedef struct {
     fmi3Float64 time;                     /* [s] CS: where the next step must start; ME: the last fmi3SetTime */
     fmi3Float64 earliest;                 /* [s] ME: the start or the last event, before which time cannot go */
     size_t nx, nz;                        /* ME: the inner's numbers of continuous states and event indicators */
+    ModelCalls *calls;                    /* the model object, for the calls of a step; NULL: through pythonfmu3 */
 } Layer;
 
 static int ready = 0;                        /* the inner library is loaded and inProcess complete */
@@ -295,6 +297,16 @@ static void innerLogger(fmi3InstanceEnvironment environment, fmi3Status status, 
     if (status >= fmi3Warning || categoryEnabled(l, category)) forward(l, status, category, message ? message : "");
 }
 
+static void modelLog(void *environment, int status, const char *category, const char *message) {
+    innerLogger(environment, (fmi3Status)status, category, message);
+}
+
+/* The model object pythonfmu3 has just made on this thread, for the calls of every step
+   (model_calls.c). */
+static void adopt(Layer *l) {
+    l->calls = modelCallsAdopt(modelIdentifier, "get_float64", "set_float64", 1, modelLog, l);
+}
+
 /* --- states --- */
 
 /* fmi3OK if the instance may take ``function`` in its state and interface, else the refusal. */
@@ -442,6 +454,7 @@ static Layer *instantiate(const char *function, int kind, fmi3String instanceNam
             l->inner = NULL;
         }
     }
+    if (api == &inProcess && l->inner) adopt(l);
     if (api == &inProcess) unlockLoading();
     if (!l->inner) {
         free(l->instanceName);
@@ -531,6 +544,7 @@ void fmi3FreeInstance(fmi3Instance instance) {
         else l->api->Abandon(l->inner);
     } else if (!pythonGone()) {
         endRun(l);
+        modelCallsRelease(l->calls);
         lockLoading();
         if (l->state != FATAL) l->api->FreeInstance(l->inner); /* flushes the model's last messages to this layer */
         unlockLoading();
@@ -635,6 +649,11 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
         l->startTime = l->time = l->earliest = 0.0;
         l->stopTimeDefined = 0;
     }
+    if (l->api == &inProcess) { /* pythonfmu3 made a new model object */
+        modelCallsRelease(l->calls);
+        l->calls = NULL;
+        if (l->state == INSTANTIATED) adopt(l);
+    }
     return status;
 }
 
@@ -670,7 +689,8 @@ static fmi3Status checkStrings(Layer *l, const fmi3String values[], size_t nValu
 /* Getters and setters: forwarded in their states, with the arrays and value references checked
    (pythonfmu3 reads nValues entries of a list of nValueReferences, and a wrong value reference or
    type is a Python exception, which would end the instance). Nothing to get or set: fmi3OK. */
-#define ACCESS(name, mask, valueType, type, extra)                                                         \
+#define VIA_PYTHONFMU(name) l->api->name(l->inner, valueReferences, nValueReferences, values, nValues)
+#define ACCESS(name, mask, valueType, type, extra, forward)                                                \
     fmi3Status fmi3##name(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
                           size_t nValueReferences, valueType values[], size_t nValues) {                   \
         BEGIN(name, mask, ANY)                                                                             \
@@ -678,21 +698,27 @@ static fmi3Status checkStrings(Layer *l, const fmi3String values[], size_t nValu
                                          values != NULL, nValues);                                         \
         if (checked == fmi3OK) checked = (extra);                                                          \
         if (checked != fmi3OK || nValueReferences == 0) return checked;                                    \
-        return settle(l, "fmi3" #name, l->api->name(l->inner, valueReferences, nValueReferences, values, nValues)); \
+        return settle(l, "fmi3" #name, forward);                                                           \
     }
 
-ACCESS(GetFloat64, GETTABLE, fmi3Float64, T_FLOAT64, fmi3OK)
-ACCESS(GetInt32, GETTABLE, fmi3Int32, T_INT32, fmi3OK)
-ACCESS(GetInt64, GETTABLE, fmi3Int64, T_INT64, fmi3OK)
-ACCESS(GetUInt64, GETTABLE, fmi3UInt64, T_UINT64, fmi3OK)
-ACCESS(GetBoolean, GETTABLE, fmi3Boolean, T_BOOLEAN, fmi3OK)
-ACCESS(GetString, GETTABLE, fmi3String, T_STRING, fmi3OK)
-ACCESS(SetFloat64, SETTABLE_FLOAT64, const fmi3Float64, T_FLOAT64, fmi3OK)
-ACCESS(SetInt32, SETTABLE, const fmi3Int32, T_INT32, fmi3OK)
-ACCESS(SetInt64, SETTABLE, const fmi3Int64, T_INT64, fmi3OK)
-ACCESS(SetUInt64, SETTABLE, const fmi3UInt64, T_UINT64, fmi3OK)
-ACCESS(SetBoolean, SETTABLE, const fmi3Boolean, T_BOOLEAN, fmi3OK)
-ACCESS(SetString, SETTABLE, const fmi3String, T_STRING, checkStrings(l, values, nValues))
+ACCESS(GetFloat64, GETTABLE, fmi3Float64, T_FLOAT64, fmi3OK,
+       l->calls ? (fmi3Status)modelGet(l->calls, valueReferences, nValueReferences, values,
+                                       "[getFloat64] PyObject_CallMethod")
+                : VIA_PYTHONFMU(GetFloat64))
+ACCESS(GetInt32, GETTABLE, fmi3Int32, T_INT32, fmi3OK, VIA_PYTHONFMU(GetInt32))
+ACCESS(GetInt64, GETTABLE, fmi3Int64, T_INT64, fmi3OK, VIA_PYTHONFMU(GetInt64))
+ACCESS(GetUInt64, GETTABLE, fmi3UInt64, T_UINT64, fmi3OK, VIA_PYTHONFMU(GetUInt64))
+ACCESS(GetBoolean, GETTABLE, fmi3Boolean, T_BOOLEAN, fmi3OK, VIA_PYTHONFMU(GetBoolean))
+ACCESS(GetString, GETTABLE, fmi3String, T_STRING, fmi3OK, VIA_PYTHONFMU(GetString))
+ACCESS(SetFloat64, SETTABLE_FLOAT64, const fmi3Float64, T_FLOAT64, fmi3OK,
+       l->calls ? (fmi3Status)modelSet(l->calls, valueReferences, nValueReferences, values,
+                                       "[setFloat64] PyObject_CallMethod")
+                : VIA_PYTHONFMU(SetFloat64))
+ACCESS(SetInt32, SETTABLE, const fmi3Int32, T_INT32, fmi3OK, VIA_PYTHONFMU(SetInt32))
+ACCESS(SetInt64, SETTABLE, const fmi3Int64, T_INT64, fmi3OK, VIA_PYTHONFMU(SetInt64))
+ACCESS(SetUInt64, SETTABLE, const fmi3UInt64, T_UINT64, fmi3OK, VIA_PYTHONFMU(SetUInt64))
+ACCESS(SetBoolean, SETTABLE, const fmi3Boolean, T_BOOLEAN, fmi3OK, VIA_PYTHONFMU(SetBoolean))
+ACCESS(SetString, SETTABLE, const fmi3String, T_STRING, checkStrings(l, values, nValues), VIA_PYTHONFMU(SetString))
 
 /* --- co-simulation --- */
 
@@ -714,9 +740,14 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     /* pythonfmu3 writes only terminateSimulation (if the model's result has it) and lastSuccessfulTime */
     fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
     fmi3Float64 reached = currentCommunicationPoint;
-    fmi3Status status = settle(l, "fmi3DoStep", l->api->DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
-                                                          noSetFMUStatePriorToCurrentPoint, &event, &terminate,
-                                                          &early, &reached));
+    int ends = 0;
+    fmi3Status status = settle(l, "fmi3DoStep",
+                               l->calls ? (fmi3Status)modelStep(l->calls, currentCommunicationPoint, communicationStepSize,
+                                                                &ends, "[doStep] PyObject_CallMethod")
+                                        : l->api->DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
+                                                         noSetFMUStatePriorToCurrentPoint, &event, &terminate, &early,
+                                                         &reached));
+    if (ends) terminate = fmi3True;
     if (status <= fmi3Warning) {
         l->time = currentCommunicationPoint + communicationStepSize;
         l->discarded = 0;

@@ -976,3 +976,5 @@ const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size, Py
 }
 
 int pythonConflict(void) { return conflicting; }
+
+void *pythonFunction(void *beside, const char *name) { return symbolBeside(beside, name); }

@@ -35,6 +35,10 @@ typedef struct {
    the process-wide lock (process.h). */
 const char *pythonEnsure(const char *binaryFolder, char *chosen, size_t size, PythonLiveness *alive);
 
+/* The function ``name`` of the library that holds ``beside`` (a function of one Python), or of
+   the program where that Python is linked into it; NULL if it has none. */
+void *pythonFunction(void *beside, const char *name);
+
 /* 1 if the last pythonEnsure refused because of a Python already in the process that this FMU
    cannot run on (another version, ABI or build), where a process of its own would run it. */
 int pythonConflict(void);

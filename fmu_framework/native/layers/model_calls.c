@@ -1,0 +1,333 @@
+/*
+ * The calls of every step, made by the status layer into the model's Python object itself.
+ *
+ * Why: pythonfmu's export library costs about 2 us for each call it carries into Python, as
+ * much as the model's own work in a get or a set, so being an FMU cost E1 about a quarter of
+ * its time. Per call it builds a Python string of the method's name and looks the method up
+ * by it, parses a format to build the arguments, builds three more strings to drain the log
+ * queue, and goes through std::function and C++ exception handling. Here the bound methods are
+ * looked up once per instance, the arguments are built directly, and the log queue is looked
+ * at only when it holds something.
+ *
+ * What stays the same: the model's methods called (get_real, set_real, do_step of
+ * fmu_framework's slaves, with lists as pythonfmu passes them, value references as C ints), the
+ * status they give (a step answered False is fmi2Discard), the messages of the log queue and
+ * their order, and a Python exception, which ends the instance with Fatal and the message
+ * pythonfmu gives ("Fatal py exception encountered: [doStep] PyObject_CallMethod" and the
+ * exception's repr, which pythonfmu 0.7 loses: it releases the model before it reads the
+ * exception, and says "unknown error"); the messages the model logged before it raised are
+ * passed on first. Every other call (instantiation, modes, Integers, Booleans, Strings, the FMU
+ * state) still goes through pythonfmu, and so does everything where the model object cannot
+ * be had.
+ *
+ * The Python functions are the interpreter's own, found beside Py_IsInitialized of the Python
+ * the layer runs on (pythonApi), so this file needs no Python headers: the objects are opaque
+ * pointers and only functions of the stable ABI are used.
+ */
+#include "model_calls.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "layer_common.h"
+
+typedef void Object;
+typedef int GilState;
+
+static struct {
+    int bound;  /* 1: bound; -1: a function is missing (never retried) */
+    GilState (*GILState_Ensure)(void);
+    void (*GILState_Release)(GilState);
+    unsigned long (*Thread_get_thread_ident)(void);
+    Object *(*Import_ImportModule)(const char *);
+    Object *(*Object_GetAttrString)(Object *, const char *);
+    Object *(*Object_Call)(Object *, Object *, Object *);
+    Object *(*Object_CallNoArgs)(Object *);
+    Object *(*Object_Repr)(Object *);
+    int (*Object_IsTrue)(Object *);
+    Object *(*Dict_GetItem)(Object *, Object *);
+    int (*Dict_DelItem)(Object *, Object *);
+    Object *(*Tuple_New)(ptrdiff_t);
+    int (*Tuple_SetItem)(Object *, ptrdiff_t, Object *);
+    Object *(*List_New)(ptrdiff_t);
+    int (*List_SetItem)(Object *, ptrdiff_t, Object *);
+    Object *(*List_GetItem)(Object *, ptrdiff_t);
+    ptrdiff_t (*List_Size)(Object *);
+    int (*List_SetSlice)(Object *, ptrdiff_t, ptrdiff_t, Object *);
+    Object *(*Long_FromLong)(long);
+    Object *(*Long_FromUnsignedLong)(unsigned long);
+    long (*Long_AsLong)(Object *);
+    Object *(*Float_FromDouble)(double);
+    double (*Float_AsDouble)(Object *);
+    const char *(*Unicode_AsUTF8)(Object *);
+    Object *(*Err_Occurred)(void);
+    void (*Err_Fetch)(Object **, Object **, Object **);
+    void (*Err_Clear)(void);
+    void (*IncRef)(Object *);
+    void (*DecRef)(Object *);
+} py;
+
+static int bindPython(void) {
+    if (py.bound) return py.bound > 0;
+#define BIND(field, name)                                     \
+    if (!(*(void **)&py.field = pythonApi(name))) {           \
+        py.bound = -1;                                        \
+        return 0;                                             \
+    }
+    BIND(GILState_Ensure, "PyGILState_Ensure") BIND(GILState_Release, "PyGILState_Release")
+    BIND(Thread_get_thread_ident, "PyThread_get_thread_ident") BIND(Import_ImportModule, "PyImport_ImportModule")
+    BIND(Object_GetAttrString, "PyObject_GetAttrString") BIND(Object_Call, "PyObject_Call")
+    BIND(Object_CallNoArgs, "PyObject_CallNoArgs") BIND(Object_Repr, "PyObject_Repr")
+    BIND(Object_IsTrue, "PyObject_IsTrue") BIND(Dict_GetItem, "PyDict_GetItem") BIND(Dict_DelItem, "PyDict_DelItem")
+    BIND(Tuple_New, "PyTuple_New") BIND(Tuple_SetItem, "PyTuple_SetItem") BIND(List_New, "PyList_New")
+    BIND(List_SetItem, "PyList_SetItem") BIND(List_GetItem, "PyList_GetItem") BIND(List_Size, "PyList_Size")
+    BIND(List_SetSlice, "PyList_SetSlice") BIND(Long_FromLong, "PyLong_FromLong")
+    BIND(Long_FromUnsignedLong, "PyLong_FromUnsignedLong") BIND(Long_AsLong, "PyLong_AsLong")
+    BIND(Float_FromDouble, "PyFloat_FromDouble") BIND(Float_AsDouble, "PyFloat_AsDouble")
+    BIND(Unicode_AsUTF8, "PyUnicode_AsUTF8") BIND(Err_Occurred, "PyErr_Occurred") BIND(Err_Fetch, "PyErr_Fetch")
+    BIND(Err_Clear, "PyErr_Clear") BIND(IncRef, "Py_IncRef") BIND(DecRef, "Py_DecRef")
+#undef BIND
+    py.bound = 1;
+    return 1;
+}
+
+struct ModelCalls {
+    Object *get, *set, *step;  /* the model's bound methods */
+    Object *queue;             /* its log_queue, a list of pythonfmu's LogMsg */
+    int stepResult;            /* do_step answers an Fmi3StepResult (FMI 3.0), not a truth value */
+    ModelLog *log;
+    void *environment;
+};
+
+static Object *attributeOf(Object *object, const char *name) {
+    return object ? py.Object_GetAttrString(object, name) : NULL;
+}
+
+static void drop(Object *object) {
+    if (object) py.DecRef(object);
+}
+
+/* The model object handed over on this thread (a new reference), or NULL with no error set. */
+static Object *handedOver(const char *className) {
+    char entry[256];
+    if (!resourcesLine("slavemodule.txt", entry, sizeof(entry))) return NULL;
+    Object *module = py.Import_ImportModule(entry);
+    Object *cls = attributeOf(module, className);
+    Object *made = attributeOf(cls, "_made");
+    Object *thread = made ? py.Long_FromUnsignedLong(py.Thread_get_thread_ident()) : NULL;
+    Object *reference = thread ? py.Dict_GetItem(made, thread) : NULL; /* borrowed */
+    Object *model = reference ? py.Object_CallNoArgs(reference) : NULL;
+    if (reference) py.Dict_DelItem(made, thread);
+    drop(thread);
+    drop(made);
+    drop(cls);
+    drop(module);
+    py.Err_Clear();
+    return model;
+}
+
+static void releaseHeld(ModelCalls *calls) {
+    drop(calls->get);
+    drop(calls->set);
+    drop(calls->step);
+    drop(calls->queue);
+    free(calls);
+}
+
+ModelCalls *modelCallsAdopt(const char *className, const char *getter, const char *setter, int stepResult,
+                            ModelLog *log, void *environment) {
+    if (!bindPython()) return NULL;
+    GilState gil = py.GILState_Ensure();
+    ModelCalls *calls = (ModelCalls *)calloc(1, sizeof(ModelCalls));
+    Object *model = calls ? handedOver(className) : NULL;
+    if (model) {
+        calls->get = attributeOf(model, getter);
+        calls->set = attributeOf(model, setter);
+        calls->step = attributeOf(model, "do_step");
+        calls->queue = attributeOf(model, "log_queue");
+        drop(model);
+    }
+    ModelCalls *adopted = NULL;
+    if (calls && calls->get && calls->set && calls->step && calls->queue && py.List_Size(calls->queue) >= 0) {
+        adopted = calls;
+        adopted->stepResult = stepResult;
+        adopted->log = log;
+        adopted->environment = environment;
+    } else if (calls) {
+        releaseHeld(calls);
+    }
+    py.Err_Clear();
+    py.GILState_Release(gil);
+    return adopted;
+}
+
+void modelCallsRelease(ModelCalls *calls) {
+    if (!calls) return;
+    GilState gil = py.GILState_Ensure();
+    releaseHeld(calls);
+    py.GILState_Release(gil);
+}
+
+/* The text of ``object`` (borrowed UTF-8, valid while it lives), "" if it has none. */
+static const char *textOf(Object *object) {
+    const char *text = object ? py.Unicode_AsUTF8(object) : NULL;
+    if (!text) py.Err_Clear();
+    return text ? text : "";
+}
+
+/* Passes the model's queued messages on, in order, as pythonfmu's library does after a call. */
+static void drain(ModelCalls *calls) {
+    ptrdiff_t count = py.List_Size(calls->queue);
+    if (count <= 0) return;
+    for (ptrdiff_t i = 0; i < count; i++) {
+        Object *message = py.List_GetItem(calls->queue, i); /* borrowed */
+        Object *text = attributeOf(message, "msg");
+        Object *category = attributeOf(message, "category");
+        Object *status = attributeOf(message, "status");
+        long level = status ? py.Long_AsLong(status) : 0;
+        py.Err_Clear();
+        calls->log(calls->environment, (int)level, textOf(category), textOf(text));
+        drop(text);
+        drop(category);
+        drop(status);
+    }
+    py.List_SetSlice(calls->queue, 0, count, NULL);
+    py.Err_Clear();
+}
+
+/* Fatal, after the model raised (or answered what no model of ours answers): its queued
+   messages, then pythonfmu's message of an exception. */
+static int raised(ModelCalls *calls, const char *what) {
+    Object *type = NULL, *value = NULL, *traceback = NULL;
+    py.Err_Fetch(&type, &value, &traceback);
+    Object *repr = value ? py.Object_Repr(value) : NULL;
+    py.Err_Clear();
+    drain(calls);
+    char text[MAX_MESSAGE];
+    snprintf(text, sizeof(text), "Fatal py exception encountered: %s\n%s", what,
+             repr ? textOf(repr) : value ? "(an exception whose repr fails)" : "unknown error");
+    calls->log(calls->environment, 4, "", text);
+    drop(repr);
+    drop(type);
+    drop(value);
+    drop(traceback);
+    return 4;
+}
+
+/* [vr[0], ...] as pythonfmu passes them (C ints), NULL with an error set if out of memory. */
+static Object *references(const unsigned int vr[], size_t nvr) {
+    Object *list = py.List_New((ptrdiff_t)nvr);
+    for (size_t i = 0; list && i < nvr; i++) {
+        Object *item = py.Long_FromLong((long)(int)vr[i]);
+        if (!item || py.List_SetItem(list, (ptrdiff_t)i, item) < 0) {
+            drop(list);
+            return NULL;
+        }
+    }
+    return list;
+}
+
+/* ``method``(*arguments), the two arguments' references stolen; a new reference or NULL. */
+static Object *call(Object *method, Object *first, Object *second) {
+    Object *arguments = first && second ? py.Tuple_New(2) : NULL;
+    if (!arguments) {
+        drop(first);
+        drop(second);
+        return NULL;
+    }
+    py.Tuple_SetItem(arguments, 0, first);
+    py.Tuple_SetItem(arguments, 1, second);
+    Object *result = py.Object_Call(method, arguments, NULL);
+    py.DecRef(arguments);
+    return result;
+}
+
+int modelGet(ModelCalls *calls, const unsigned int vr[], size_t nvr, double values[], const char *what) {
+    GilState gil = py.GILState_Ensure();
+    Object *arguments = py.Tuple_New(1);
+    Object *list = arguments ? references(vr, nvr) : NULL;
+    Object *result = NULL;
+    if (list) {
+        py.Tuple_SetItem(arguments, 0, list);
+        result = py.Object_Call(calls->get, arguments, NULL);
+    }
+    drop(arguments);
+    int status = result ? 0 : raised(calls, what);
+    if (result) {
+        if (py.List_Size(result) != (ptrdiff_t)nvr) {
+            py.Err_Clear();
+            status = 4;
+            drain(calls);
+            char text[MAX_MESSAGE];
+            snprintf(text, sizeof(text), "Fatal py exception encountered: %s\nthe model answered %zu values with "
+                     "something that is not a list of %zu numbers", what, nvr, nvr);
+            calls->log(calls->environment, 4, "", text);
+        }
+        for (size_t i = 0; status == 0 && i < nvr; i++) {
+            values[i] = py.Float_AsDouble(py.List_GetItem(result, (ptrdiff_t)i));
+            if (values[i] == -1.0 && py.Err_Occurred()) status = raised(calls, what);
+        }
+        py.DecRef(result);
+        if (status == 0) drain(calls);
+    }
+    py.GILState_Release(gil);
+    return status;
+}
+
+int modelSet(ModelCalls *calls, const unsigned int vr[], size_t nvr, const double values[], const char *what) {
+    GilState gil = py.GILState_Ensure();
+    Object *list = py.List_New((ptrdiff_t)nvr);
+    for (size_t i = 0; list && i < nvr; i++) {
+        Object *item = py.Float_FromDouble(values[i]);
+        if (!item || py.List_SetItem(list, (ptrdiff_t)i, item) < 0) {
+            drop(list);
+            list = NULL;
+        }
+    }
+    Object *result = list ? call(calls->set, references(vr, nvr), list) : NULL;
+    int status = result ? 0 : raised(calls, what);
+    if (result) {
+        py.DecRef(result);
+        drain(calls);
+    }
+    py.GILState_Release(gil);
+    return status;
+}
+
+/* The status an Fmi3StepResult gives, and its terminateSimulation into ``*terminate``; -1 with an
+   error set if it has neither. */
+static int stepResultStatus(Object *result, int *terminate) {
+    Object *status = py.Object_GetAttrString(result, "status");
+    Object *end = status ? py.Object_GetAttrString(result, "terminateSimulation") : NULL;
+    long value = end ? py.Long_AsLong(status) : -1;
+    int ending = end ? py.Object_IsTrue(end) : -1;
+    drop(status);
+    drop(end);
+    if (value < 0 || value > 4 || ending < 0) return -1;
+    *terminate = ending;
+    return (int)value;
+}
+
+int modelStep(ModelCalls *calls, double currentTime, double stepSize, int *terminate, const char *what) {
+    GilState gil = py.GILState_Ensure();
+    Object *result = call(calls->step, py.Float_FromDouble(currentTime), py.Float_FromDouble(stepSize));
+    *terminate = 0;
+    int status = -1;
+    if (result) {
+        if (calls->stepResult) {
+            status = stepResultStatus(result, terminate);
+        } else {
+            int ok = py.Object_IsTrue(result);
+            status = ok < 0 ? -1 : ok ? 0 : 2;
+        }
+        py.DecRef(result);
+    }
+    if (status < 0) {
+        status = raised(calls, what);
+    } else {
+        drain(calls);
+    }
+    py.GILState_Release(gil);
+    return status;
+}

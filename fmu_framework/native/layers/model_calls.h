@@ -1,0 +1,46 @@
+/*
+ * The calls of every step made by a status layer into its model's Python object itself
+ * (model_calls.c): getting and setting Reals (Float64s) and stepping, without the export
+ * library of pythonfmu or pythonfmu3 in between. Every other call still goes through it.
+ */
+#ifndef MODEL_CALLS_H
+#define MODEL_CALLS_H
+
+#include <stddef.h>
+
+#ifndef _WIN32
+#pragma GCC visibility push(hidden)
+#endif
+
+typedef struct ModelCalls ModelCalls;
+
+/* Where a call's messages go: the layer's logger of pythonfmu's messages (status as FMI's). */
+typedef void ModelLog(void *environment, int status, const char *category, const char *message);
+
+/* The model object that pythonfmu (pythonfmu3) made on this thread during the instantiation or
+   reset that just returned: handed over by fmu_framework.model.Model (``Model._made``), through
+   the class ``className`` of the entry module named by resources/slavemodule.txt. ``getter``,
+   ``setter`` are the names of its methods for Reals (get_real and set_real; get_float64 and
+   set_float64); ``stepResult`` says that its do_step answers an Fmi3StepResult (FMI 3.0) rather
+   than a truth value; its messages are drained from its ``log_queue``. NULL where it cannot be had
+   (then the layer forwards every call to pythonfmu, as before). The Python is up; the GIL is
+   not held. */
+ModelCalls *modelCallsAdopt(const char *className, const char *getter, const char *setter, int stepResult,
+                            ModelLog *log, void *environment);
+
+/* Lets go of the model object (nothing if ``calls`` is NULL); the Python is still up. */
+void modelCallsRelease(ModelCalls *calls);
+
+/* A get, a set, a step, as pythonfmu makes them: the status (0 OK, 2 Discard: the step cannot be
+   computed, 4 Fatal: the model raised, said in the log as pythonfmu says it; a step's is the
+   status its Fmi3StepResult gives, and ``*terminate`` whether it asks to end the simulation).
+   ``what`` names the call in pythonfmu's terms for that message ("[getReal] PyObject_CallMethod"). */
+int modelGet(ModelCalls *calls, const unsigned int vr[], size_t nvr, double values[], const char *what);
+int modelSet(ModelCalls *calls, const unsigned int vr[], size_t nvr, const double values[], const char *what);
+int modelStep(ModelCalls *calls, double currentTime, double stepSize, int *terminate, const char *what);
+
+#ifndef _WIN32
+#pragma GCC visibility pop
+#endif
+
+#endif
