@@ -1,6 +1,5 @@
 """What a model declares about each of its variables, once, for the runtime and the XML alike."""
 import math
-from dataclasses import dataclass
 
 from .units import UNITS
 
@@ -8,9 +7,8 @@ CAUSALITIES = ("parameter", "input", "output")
 KINDS = ("Real", "Integer", "Boolean", "Enumeration", "String")
 
 
-@dataclass(frozen=True)
 class Variable:
-    """One FMI variable of a model.
+    """One FMI variable of a model, immutable once made.
 
     Parameters
     ----------
@@ -40,19 +38,34 @@ class Variable:
         co-simulation lists the inputs alone).
     """
 
-    name: str
-    causality: str
-    description: str
-    start: object = 0.0
-    unit: str = "1"
-    min: float = -math.inf
-    max: float = math.inf
-    variability: str = ""
-    kind: str = "Real"
-    items: tuple = ()
-    depends_on: tuple = ()
+    # A plain class rather than a dataclass: the FMU imports this module at every start, and
+    # dataclasses (with inspect and ast) would be a sixth of a plain FMU's start in a C host.
+    __slots__ = ("name", "causality", "description", "start", "unit", "min", "max", "variability", "kind", "items",
+                 "depends_on")
 
-    def __post_init__(self):
+    def __init__(self, name, causality, description, start=0.0, unit="1", min=-math.inf, max=math.inf,
+                 variability="", kind="Real", items=(), depends_on=()):
+        for field, value in zip(self.__slots__, (name, causality, description, start, unit, min, max, variability,
+                                                 kind, items, depends_on)):
+            object.__setattr__(self, field, value)
+        self._check()
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"a Variable is immutable: {self.name}.{name} cannot be set")
+
+    def _fields(self):
+        return tuple(getattr(self, field) for field in self.__slots__)
+
+    def __eq__(self, other):
+        return type(other) is Variable and self._fields() == other._fields()
+
+    def __hash__(self):
+        return hash(self._fields())
+
+    def __repr__(self):
+        return "Variable(" + ", ".join(f"{field}={getattr(self, field)!r}" for field in self.__slots__) + ")"
+
+    def _check(self):
         if self.causality not in CAUSALITIES:
             raise ValueError(f"{self.name}: causality {self.causality!r} is not one of {CAUSALITIES}")
         if self.kind not in KINDS:

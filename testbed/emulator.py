@@ -25,7 +25,6 @@ session's keys and sequence numbers.
 The drive, as a real one, delivers at most ``force_limit`` newtons: a command beyond it is
 clipped (and counted), so that no command can make the crane's integration fail.
 """
-import dataclasses
 import gc
 import heapq
 import logging
@@ -169,7 +168,7 @@ class Emulator:
         self.force = self._drive(command)
         if self.settings.clock == "lockstep" and command.time <= self.time and self.measured is not None:
             self.counters["repeated"] += 1  # a retry: the same measurement, the bridge's new sequence
-            answer = dataclasses.replace(self.measured, sequence=command.sequence)
+            answer = self.measured._replace(sequence=command.sequence)
         else:
             if self.settings.clock == "lockstep" and command.time > self.time:
                 self._advance(command.time - self.time, self.force)

@@ -18,7 +18,7 @@ import hashlib
 import hmac
 import math
 import struct
-from dataclasses import dataclass
+from typing import NamedTuple
 
 MAGIC = 0x59525243  # b"CRRY" little-endian: "crane, reply/request"
 VERSION = 2
@@ -68,8 +68,7 @@ class ProtocolError(ValueError):
         self.kind = kind
 
 
-@dataclass(frozen=True)
-class Command:
+class Command(NamedTuple):
     """The bridge's command for one step: sequence, bridge time [s], actuator force F_a [N]."""
 
     sequence: int
@@ -77,8 +76,7 @@ class Command:
     F_a: float
 
 
-@dataclass(frozen=True)
-class State:
+class State(NamedTuple):
     """The testbed's answer to a command: its clock [s], encoder positions x [m] and theta [rad],
     rates x_dot [m/s] and theta_dot [rad/s] (valid only with RATES_VALID), status flags."""
 
@@ -91,15 +89,13 @@ class State:
     flags: int = 0
 
 
-@dataclass(frozen=True)
-class Hello:
+class Hello(NamedTuple):
     """The bridge's opening of a session: its random nonce (16 bytes)."""
 
     nonce: bytes
 
 
-@dataclass(frozen=True)
-class Welcome:
+class Welcome(NamedTuple):
     """The testbed's answer to a HELLO: the session number it chose (not 0), the bridge's nonce
     repeated, its own random nonce."""
 
@@ -138,12 +134,11 @@ def session_key(key, bridge_nonce, testbed_nonce, session):
     return hmac.digest(key, SESSION_LABEL + bridge_nonce + testbed_nonce + struct.pack("<I", session), "sha256")
 
 
-@dataclass
 class Session:
     """One end's view of a session: its number, and the authenticator of its key."""
 
-    number: int
-    auth: Authenticator
+    def __init__(self, number, auth):
+        self.number, self.auth = number, auth
 
     @classmethod
     def derive(cls, key, welcome):

@@ -1,6 +1,5 @@
 """The testbed emulator on loopback: lockstep answers, retries, the watchdog, injected faults,
 and malformed datagrams that never crash it."""
-import dataclasses
 import math
 import re
 import socket
@@ -72,7 +71,7 @@ def test_a_retried_command_gets_the_same_answer_without_advancing(serve):
     first = _ask(link, 0.5, 10.0)
     again = _ask(link, 0.5, 10.0)  # the next sequence number, the same time: the bridge's retry
     assert again.sequence == first.sequence + 1
-    assert again == dataclasses.replace(first, sequence=again.sequence) and emulator.counters["repeated"] == 1
+    assert again == first._replace(sequence=again.sequence) and emulator.counters["repeated"] == 1
 
 
 def test_a_force_beyond_the_drive_is_clipped_not_a_crash(serve):
