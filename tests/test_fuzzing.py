@@ -936,7 +936,7 @@ def assert_decoded_as_the_bytes_say(data, expected):
         assert reason in str(error), f"refused for {error}; the reason is its {reason}"
         return
     assert fields is not None, f"decoded {message} from a datagram with a bad {reason}"
-    assert same(astuple(message), fields), (message, fields)
+    assert same(tuple(message), fields), (message, fields)  # a message is a NamedTuple of its fields
     encoders = {COMMAND: lambda m: protocol.encode_command(SESSION, m),
                 STATE: lambda m: protocol.encode_state(SESSION, m),
                 HELLO: lambda m: protocol.encode_hello(auth, m), WELCOME: lambda m: protocol.encode_welcome(auth, m)}
