@@ -127,20 +127,29 @@ def refused(c_testbed, *arguments):
     return result.stderr
 
 
-@pytest.mark.parametrize("case", ["world-readable", "missing", "malformed", "all-zero", "a folder"])
+KEY_TEXTS = {"malformed": b"not a key\n", "all-zero": b"00" * 32 + b"\n", "text after it": b"ab" * 32 + b"\nand more\n",
+             "digits in spaced pairs": b"ab " * 32 + b"\n", "not ASCII": "\u00e9".encode() * 32 + b"\n",
+             "a carriage return": b"ab" * 32 + b"\r\n"}
+
+
+@pytest.mark.parametrize("case", ["world-readable", "missing", "a folder", "another user's", *KEY_TEXTS])
 def test_a_bad_key_file_is_refused_with_keys_py_message(c_testbed, tmp_path, case):
+    """Each end refuses the same files with the same message (keys.py's is the reference): 64
+    hexadecimal digits and a final newline, nothing else, in a file only its owner reads, and
+    that owner the process's user or root."""
     path = tmp_path / "testbed.key"
+    if case == "another user's" and os.geteuid() != 0:
+        pytest.skip("a file of another user's needs root to make (chown)")
     if case == "a folder":
         path.mkdir()
     elif case != "missing":
-        path.write_text({"malformed": "not a key\n", "all-zero": "00" * 32 + "\n"}.get(case, "ab" * 32 + "\n"))
+        path.write_bytes(KEY_TEXTS.get(case, b"ab" * 32 + b"\n"))
         path.chmod(0o644 if case == "world-readable" else 0o600)
-    if case == "a folder":  # keys.load's own check is never reached: os.fdopen refuses a folder first
-        message = f"key file {path} is not a regular file"
-    else:
-        with pytest.raises(keys.KeyFileError) as python:
-            keys.load(path)
-        message = str(python.value)
+        if case == "another user's":
+            os.chown(path, 65534, 65534)  # nobody's
+    with pytest.raises(keys.KeyFileError) as python:
+        keys.load(path)
+    message = str(python.value)
     stderr = refused(c_testbed, "--key", path)
     assert f"--key: {message}" in stderr
     if case == "world-readable":  # the program checks the mode bits itself: so as root too

@@ -194,13 +194,21 @@ def test_datagrams_from_another_address_are_dropped(serve):
     (["--key", "{readable}"], "readable.key can be read or written by others than its owner (mode 0644): a key "
                               "others can read authenticates nothing; `chmod 600"),
     (["--key", "{short}"], "short.key does not hold 64 hexadecimal digits"),
+    (["--key", "{binary}"], "binary.key does not hold 64 hexadecimal digits and a newline, nothing else (it holds 65 "
+                            "bytes)"),
+    (["--key", "{appended}"], "appended.key does not hold 64 hexadecimal digits and a newline, nothing else (it "
+                              "holds 71 bytes)"),
 ])
 def test_crane_testbed_refuses_bad_arguments_by_name(capsys, tmp_path, arguments, message):
-    files = {name: tmp_path / f"{name}.key" for name in ("key", "missing", "readable", "short")}
-    for name in ("key", "readable", "short"):
+    """Refused by name with exit status 2, never a traceback: a key file of bytes that are not
+    text, or with anything after the key, included."""
+    files = {name: tmp_path / f"{name}.key" for name in ("key", "missing", "readable", "short", "binary", "appended")}
+    for name in ("key", "readable", "short", "binary", "appended"):
         keys.generate(files[name])
     files["readable"].chmod(0o644)
     files["short"].write_text("00ff\n")
+    files["binary"].write_bytes(b"\xff\xfe" * 32 + b"\n")
+    files["appended"].write_bytes(files["key"].read_bytes() + b"extra\n")
     with pytest.raises(SystemExit) as refused:
         cli.main(["--port", "0", *(argument.format(**files) for argument in arguments)])
     assert message in f"{refused.value.code}{capsys.readouterr().err}"

@@ -2,18 +2,15 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <pwd.h>
 #include <stdio.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
-enum { TEXT_SIZE = 4 * PROTOCOL_KEY_SIZE }; /* keys.py reads this much of the file, no more */
+#include <openssl/crypto.h>
 
-/* the whitespace of Python's str.strip() among ASCII characters */
-static int strip_space(unsigned char c) { return c == ' ' || (c >= '\t' && c <= '\r') || (c >= 0x1c && c <= 0x1f); }
-
-/* the whitespace bytes.fromhex() skips between pairs of digits */
-static int hex_space(unsigned char c) { return c == ' ' || (c >= '\t' && c <= '\r'); }
+enum { MAX_SIZE = 65536 }; /* [bytes] read of a key file at most, as keys.py's MAX_KEY_FILE */
 
 static int hex_digit(unsigned char c) {
     if (c >= '0' && c <= '9') return c - '0';
@@ -22,28 +19,30 @@ static int hex_digit(unsigned char c) {
     return -1;
 }
 
-/* the key of text[0 .. size) as keys.py reads it, bytes.fromhex(text.strip()): 0, or -1 */
+/* the key of text[0 .. size) as keys.py's parse reads it: exactly 64 hexadecimal digits, and a
+ * newline or nothing after them; 0, or -1 */
 static int parse(const unsigned char *text, size_t size, uint8_t key[PROTOCOL_KEY_SIZE]) {
-    size_t start = 0, end = size, count = 0;
-    while (start < end && strip_space(text[start])) start++;
-    while (end > start && strip_space(text[end - 1])) end--;
-    for (size_t i = start; i < end;) {
-        int high, low;
-        if (hex_space(text[i])) {
-            i++;
-            continue;
-        }
-        if (i + 1 >= end || (high = hex_digit(text[i])) < 0 || (low = hex_digit(text[i + 1])) < 0 ||
-            count == PROTOCOL_KEY_SIZE)
-            return -1;
-        key[count++] = (uint8_t)(high << 4 | low);
-        i += 2;
+    if (size == 2 * PROTOCOL_KEY_SIZE + 1 && text[size - 1] == '\n') size--;
+    if (size != 2 * PROTOCOL_KEY_SIZE) return -1;
+    for (size_t i = 0; i < PROTOCOL_KEY_SIZE; i++) {
+        const int high = hex_digit(text[2 * i]), low = hex_digit(text[2 * i + 1]);
+        if (high < 0 || low < 0) return -1;
+        key[i] = (uint8_t)(high << 4 | low);
     }
-    return count == PROTOCOL_KEY_SIZE ? 0 : -1;
+    return 0;
+}
+
+/* "UID (NAME)", or "UID" without a name, as keys.py's _user */
+static void user_text(uid_t uid, char *text, size_t size) {
+    const struct passwd *entry = getpwuid(uid);
+    if (entry && entry->pw_name)
+        snprintf(text, size, "%lu (%s)", (unsigned long)uid, entry->pw_name);
+    else
+        snprintf(text, size, "%lu", (unsigned long)uid);
 }
 
 int keyfile_load(const char *path, uint8_t key[PROTOCOL_KEY_SIZE], char *error, size_t error_size) {
-    unsigned char text[TEXT_SIZE];
+    static unsigned char text[MAX_SIZE + 1]; /* main's alone, before any thread; cleansed after use */
     size_t size = 0;
     struct stat status;
     int all_zero = 1;
@@ -75,6 +74,16 @@ int keyfile_load(const char *path, uint8_t key[PROTOCOL_KEY_SIZE], char *error, 
         close(descriptor);
         return -1;
     }
+    if (status.st_uid != geteuid() && status.st_uid != 0) {
+        char owner[128], own[128];
+        user_text(status.st_uid, owner, sizeof owner);
+        user_text(geteuid(), own, sizeof own);
+        snprintf(error, error_size, "key file %s belongs to user %s, not to this process's user %s%s: each end must "
+                 "own its copy of the key; `chown %lu %s`", path, owner, own, geteuid() == 0 ? "" : " or root",
+                 (unsigned long)geteuid(), path);
+        close(descriptor);
+        return -1;
+    }
     while (size < sizeof text) {
         const ssize_t got = read(descriptor, text + size, sizeof text - size);
         if (got < 0 && errno == EINTR) continue;
@@ -87,9 +96,17 @@ int keyfile_load(const char *path, uint8_t key[PROTOCOL_KEY_SIZE], char *error, 
         size += (size_t)got;
     }
     close(descriptor);
-    if (parse(text, size, key) != 0) {
-        snprintf(error, error_size, "key file %s does not hold %d hexadecimal digits; make one with `crane-testbed "
-                 "keygen FILE`", path, 2 * PROTOCOL_KEY_SIZE);
+    const int parsed = parse(text, size, key);
+    OPENSSL_cleanse(text, size); /* the key's text: no copy of it left in memory */
+    if (parsed != 0) {
+        char held[64];
+        if (size > MAX_SIZE)
+            snprintf(held, sizeof held, "more than %d bytes", MAX_SIZE);
+        else
+            snprintf(held, sizeof held, "%zu bytes", size);
+        OPENSSL_cleanse(key, PROTOCOL_KEY_SIZE);
+        snprintf(error, error_size, "key file %s does not hold %d hexadecimal digits and a newline, nothing else (it "
+                 "holds %s); make one with `crane-testbed keygen FILE`", path, 2 * PROTOCOL_KEY_SIZE, held);
         return -1;
     }
     for (int i = 0; i < PROTOCOL_KEY_SIZE; i++) all_zero &= key[i] == 0;
