@@ -5,6 +5,7 @@ AddressSanitizer and UndefinedBehaviorSanitizer."""
 import json
 import math
 import os
+import shlex
 import socket
 import struct
 import subprocess
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from c_testbed import build, environment, running
+from c_testbed import build, compiler, environment, running
 from crane import integrate, parameters, plant
 from fmu_plant.crane_plant import MAX_SUBSTEPS
 from testbed import keys, protocol
@@ -376,3 +377,153 @@ def test_help_lists_the_options_of_the_program_and_of_the_crane(c_testbed):
                    "--priority", "--cpu", "--lock-memory", "--x-resolution", "--theta-resolution", "--rates", "--set",
                    "--stop-file"):
         assert f"  {option} " in result.stdout
+
+
+def test_the_simulated_drive_zeroes_a_force_that_is_not_written_again(c_testbed):
+    """hardware.h asks a real drive for a watchdog of its own; the simulated one has it: a force
+    written once drives the cart for the tick after it and 10 ms more, then the cart slows down,
+    while a force written at every tick drives it all along."""
+    done = subprocess.run([c_testbed.selftest, "drive"], capture_output=True, text=True, timeout=30, env=environment())
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "watchdog advances 29" in done.stdout
+
+
+def test_releasing_the_emergency_stop_does_not_resume_the_last_force(c_testbed, tmp_path):
+    """In real time, 50 N is commanded while the stop is pressed; after the release, with no new
+    command, the drive stays at zero (a reset): the cart has not moved when the next command asks."""
+    stop = tmp_path / "stop"
+    stop.touch()
+    with running(c_testbed, "--clock", "realtime", "--watchdog", "30", "--stop-file", stop) as testbed:
+        bridge = link(testbed)
+        bridge.handshake()
+        pressed = bridge.exchange(0.005, 50.0, "pressed")
+        time.sleep(0.1)
+        stop.unlink()
+        time.sleep(0.5)  # hundreds of ticks after the release, however busy the machine
+        after = bridge.exchange(0.6, 0.0, "after the release")
+        bridge.close()
+    assert pressed.flags & protocol.EMERGENCY_STOP
+    assert not after.flags & protocol.EMERGENCY_STOP
+    assert after.x == 0.0 and after.theta == 0.0
+
+
+def test_a_blocked_stderr_blocks_no_thread_that_serves_the_bridge(c_testbed):
+    """The testbed's stderr is a pipe that is full and that nobody reads: the network thread's
+    first drop, and every other message, wait in the main thread's queue, and the session goes on.
+    Once the pipe is read, every message is there."""
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    try:
+        while True:
+            os.write(write_end, b"x" * 4096)
+    except BlockingIOError:
+        pass
+    os.set_blocking(write_end, True)
+    process = subprocess.Popen([c_testbed.testbed, "--port", "0", "--clock", "lockstep"], stdin=subprocess.DEVNULL,
+                               stdout=subprocess.PIPE, stderr=write_end, text=True, env=environment())
+    os.close(write_end)
+    drained = b""
+    try:
+        host, _, port = process.stdout.readline().split(" listening on ")[1].strip().rpartition(":")
+        bridge = Link(host, int(port), None, TIMEOUT, 3)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:
+            stranger.sendto(b"not a datagram of the protocol", (host, int(port)))  # a malformed drop, said
+        bridge.handshake()
+        answers = [bridge.exchange(0.005 * (k + 1), 2000.0, "with stderr blocked") for k in range(20)]  # clipped
+        bridge.close()
+    finally:
+        process.terminate()
+        while chunk := os.read(read_end, 65536):
+            drained += chunk
+        os.close(read_end)
+        stdout, _ = process.communicate(timeout=60)
+    assert len(answers) == 20 and answers[-1].x > 0.0
+    said = drained.decode(errors="replace")
+    assert "dropped a datagram from" in said and "(malformed)" in said
+    assert "asks for F_a = 2000 N" in said
+    assert "stopped;" in stdout
+
+
+FLOOD = Path(__file__).resolve().parent / "c_flood" / "flood.c"
+
+
+def test_a_flood_on_the_testbeds_core_does_not_keep_the_watchdog_from_running(c_testbed, tmp_path):
+    """With --priority and both threads on one core, 900 N is commanded, and then 300,000 valid
+    HELLOs from another core keep the testbed's socket full (each costs the testbed a session key
+    and a WELCOME, more than it costs the sender). The control thread outranks the network thread,
+    so its watchdog trips during the flood (10 ms of silence): the command sent right after the
+    flood's last datagram, which the network thread reaches without having waited, is answered
+    with WATCHDOG. (With one priority for both, the control thread ran only once the socket was
+    empty, after that answer: here in 2 runs of 3, no trip at all.)"""
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) < 2:
+        pytest.skip("the flood needs a core of its own beside the testbed's: this process may use one")
+    flood = tmp_path / "flood"
+    subprocess.run([*shlex.split(compiler()), "-O2", "-o", flood, FLOOD, "-lcrypto"], check=True, capture_output=True)
+    with running(c_testbed, "--clock", "realtime", "--priority", "--cpu", cores[0], "--watchdog", "0.01") as testbed:
+        bridge = link(testbed)
+        bridge.handshake()
+        before = bridge.exchange(0.005, 900.0, "before the flood")
+        sender = subprocess.run(["taskset", "-c", str(cores[1]), flood, testbed.address[0], str(testbed.address[1]),
+                                 "300000"], capture_output=True, text=True, timeout=300)
+        after = bridge.exchange(0.010, 900.0, "right after the flood")
+        bridge.close()
+    if "SCHED_FIFO was refused" in testbed.stderr:
+        pytest.skip("the real-time scheduling class was refused here (it needs root or CAP_SYS_NICE)")
+    assert sender.returncode == 0 and "sent 300000" in sender.stdout, sender.stderr
+    assert not before.flags & protocol.WATCHDOG
+    assert after.flags & protocol.WATCHDOG
+    assert testbed.counters["handshakes"] > 1 and testbed.counters["watchdog_trips"] >= 1
+
+
+#: a rig (hardware.h) that remembers which thread wrote which force, and writes its record into
+#: --record's file at hardware_close, when no other thread runs
+RECORDING_RIG = r"""
+#include "hardware.h"
+#include <pthread.h>
+#include <stdio.h>
+#include <string.h>
+const int hardware_is_simulated = 0;
+const struct hardware_option hardware_options[] = {{"--record", "PATH", "where the writes go"}, {NULL, NULL, NULL}};
+static const char *record;
+static pthread_t ticking;
+static int ticked;
+static double last_by_control = -1.0;
+static unsigned long writes_by_control;
+int hardware_set_option(const char *name, const char *value, char *error, size_t size) {
+    (void)name; (void)error; (void)size; record = value; return 0;
+}
+int hardware_open(char *error, size_t size) { (void)error; (void)size; return 0; }
+void hardware_close(void) {
+    FILE *file = fopen(record, "w");
+    if (file) { fprintf(file, "%lu %.17g\n", writes_by_control, last_by_control); fclose(file); }
+}
+int hardware_read_encoders(double *x, double *theta, double *x_dot, double *theta_dot) {
+    *x = *theta = *x_dot = *theta_dot = 0.0; return 0;
+}
+void hardware_write_force(double F_a) {
+    if (ticked && pthread_equal(pthread_self(), ticking)) { last_by_control = F_a; writes_by_control++; }
+}
+int hardware_read_stop_switch(void) { return 0; }
+void hardware_advance(double seconds) { (void)seconds; ticking = pthread_self(); ticked = 1; }
+"""
+
+
+def test_the_control_thread_writes_zero_force_before_the_program_stops(tmp_path):
+    """At SIGTERM the force is zeroed before any thread is stopped: the control thread's last write
+    to the drive is 0 N (before, it left the last command's force on until main wrote 0 N after
+    both threads were joined)."""
+    rig = tmp_path / "recording_rig.c"
+    rig.write_text(RECORDING_RIG)
+    with_rig = build(tmp_path / "rig", hardware=rig)
+    record = tmp_path / "record"
+    with running(with_rig, "--clock", "realtime", "--watchdog", "30", "--record", record) as testbed:
+        bridge = link(testbed)
+        bridge.handshake()
+        for k in range(5):
+            bridge.exchange(0.005 * (k + 1), 50.0, "a step")
+        time.sleep(0.05)  # ticks at 50 N
+        bridge.close()
+    assert testbed.returncode == 0
+    writes, last = record.read_text().split()
+    assert int(writes) > 0 and float(last) == 0.0

@@ -25,7 +25,9 @@ $(BUILD)/crane-testbed: $(BUILD)/crane_testbed.o $(BUILD)/protocol.o $(BUILD)/re
 		$(HARDWARE_OBJECT)
 	$(CC) $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
-$(BUILD)/testbed-selftest: $(BUILD)/selftest.o $(BUILD)/protocol.o $(BUILD)/receiver.o
+# the self-test checks the simulated crane's drive, whatever crane the program is built with
+SIM_OBJECT := $(BUILD)/hardware-hardware_sim.o
+$(BUILD)/testbed-selftest: $(BUILD)/selftest.o $(BUILD)/protocol.o $(BUILD)/receiver.o $(SIM_OBJECT)
 	$(CC) $(LDFLAGS) -o $@ $^ $(LDLIBS)
 
 $(BUILD)/%.o: $(SRC)%.c $(HEADERS) $(BUILD)/flags
@@ -34,6 +36,11 @@ $(BUILD)/%.o: $(SRC)%.c $(HEADERS) $(BUILD)/flags
 # the rig's file may live anywhere; it includes "hardware.h" from here
 $(HARDWARE_OBJECT): $(HARDWARE) $(HEADERS) $(BUILD)/flags
 	$(CC) $(CFLAGS) -I$(SRC) -c -o $@ $<
+
+ifneq ($(SIM_OBJECT),$(HARDWARE_OBJECT))
+$(SIM_OBJECT): $(SRC)hardware_sim.c $(HEADERS) $(BUILD)/flags
+	$(CC) $(CFLAGS) -c -o $@ $<
+endif
 
 # rewritten when the compiler or its flags change, so that objects of another build are rebuilt
 $(BUILD)/flags: FORCE

@@ -42,7 +42,12 @@
 #define NAME "crane-testbed-c"
 #define PERIOD 0.001        /* [s] of the control loop: 1 kHz */
 #define PERIOD_NS 1000000L  /* the same [ns] */
-#define PRIORITY 50         /* SCHED_FIFO, of both threads (docs/real-time.md) */
+/* SCHED_FIFO priorities with --priority (docs/real-time.md): the control thread above the network
+ * thread, so that no stream of datagrams, which keeps the network thread busy, can keep the 1 kHz
+ * loop (the watchdog, the force) from running when both share a core; the main thread, which
+ * only logs, stays in the normal class below both */
+#define CONTROL_PRIORITY 50
+#define NETWORK_PRIORITY 40
 #define STACK_SIZE (1 << 20) /* per thread: with --lock-memory it is all locked */
 
 /* the program's own options, in the shape of the backend's (hardware.h) so that one parser and
@@ -56,7 +61,7 @@ static const struct hardware_option options[] = {
     {"--watchdog", "S", "drive force zero after S seconds without a valid command (default 0.05)"},
     {"--force-limit", "N", "the most force the drive delivers [N] (default 1000)"},
     {"--travel", "MIN:MAX", "travel limits [m]: no force pushing the cart beyond them (default: none)"},
-    {"--priority", NULL, "run the threads in SCHED_FIFO at priority 50"},
+    {"--priority", NULL, "run the control thread in SCHED_FIFO at priority 50, the network thread at 40"},
     {"--cpu", "N", "pin the threads to core N"},
     {"--lock-memory", NULL, "lock the program's memory (mlockall)"},
     {"--help", NULL, "print this and exit"},
@@ -139,6 +144,57 @@ static void warn(const char *format, ...) {
     va_start(arguments, format);
     say(format, arguments);
     va_end(arguments);
+}
+
+/* What the network and control threads (and the crane's backend) have to say: a bounded queue
+ * that the main thread writes to stderr, so that no thread but main ever waits on it (a blocked
+ * terminal, a full pipe). A message that finds it full is dropped and counted. */
+#define NOTES 64
+#define NOTE_SIZE 512
+static struct {
+    pthread_mutex_t lock; /* held only to copy a message in or out */
+    char text[NOTES][NOTE_SIZE];
+    unsigned first, count;
+    uint64_t dropped;
+} notes = {.lock = PTHREAD_MUTEX_INITIALIZER};
+
+void testbed_note(const char *format, ...) {
+    char text[NOTE_SIZE];
+    va_list arguments;
+    va_start(arguments, format);
+    vsnprintf(text, sizeof text, format, arguments);
+    va_end(arguments);
+    pthread_mutex_lock(&notes.lock);
+    if (notes.count == NOTES) {
+        notes.dropped++;
+    } else {
+        memcpy(notes.text[(notes.first + notes.count) % NOTES], text, sizeof text);
+        notes.count++;
+    }
+    pthread_mutex_unlock(&notes.lock);
+}
+
+static void note_line(const char *line) { testbed_note("%s", line); }
+
+/* main: writes what is queued, and how many messages the queue dropped since the last look */
+static void write_notes(void) {
+    static char text[NOTES][NOTE_SIZE];
+    static uint64_t said_dropped;
+    unsigned count;
+    uint64_t dropped;
+    pthread_mutex_lock(&notes.lock);
+    count = notes.count;
+    for (unsigned i = 0; i < count; i++) memcpy(text[i], notes.text[(notes.first + i) % NOTES], NOTE_SIZE);
+    notes.first = (notes.first + count) % NOTES;
+    notes.count = 0;
+    dropped = notes.dropped;
+    pthread_mutex_unlock(&notes.lock);
+    for (unsigned i = 0; i < count; i++) warn("%s", text[i]);
+    if (dropped > said_dropped) {
+        warn("%" PRIu64 " messages of the threads were dropped: their queue of %d was full (%" PRIu64 " in all)",
+             dropped - said_dropped, NOTES, dropped);
+        said_dropped = dropped;
+    }
 }
 
 /* a refused option or value: exit status 2 */
@@ -304,8 +360,8 @@ static socklen_t resolve_peer(const char *given, int family, struct sockaddr_sto
     return (socklen_t)length;
 }
 
-/* --cpu, --lock-memory, --priority: before the threads start, which inherit them; a refusal is a
- * warning that names the missing right, and the run goes on */
+/* --cpu, --lock-memory: before the threads start, which inherit them; a refusal is a warning that
+ * names the missing right, and the run goes on (--priority is each thread's: start_thread) */
 static void prepare_process(const struct settings *s) {
     if (s->cpu >= 0) {
 #if defined(__linux__)
@@ -322,17 +378,6 @@ static void prepare_process(const struct settings *s) {
     if (s->lock_memory && mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
         warn("--lock-memory: mlockall was refused (%s); it needs root, CAP_IPC_LOCK or a memlock limit above the "
              "process's size (ulimit -l); the run goes on with pageable memory", strerror(errno));
-    if (s->priority) {
-        struct sched_param parameter;
-        int status;
-        memset(&parameter, 0, sizeof parameter);
-        parameter.sched_priority = PRIORITY;
-        status = pthread_setschedparam(pthread_self(), SCHED_FIFO, &parameter);
-        if (status != 0)
-            warn("--priority: the real-time scheduling class SCHED_FIFO was refused (%s); it needs root, CAP_SYS_NICE "
-                 "or an rtprio limit (ulimit -r, /etc/security/limits.conf); the run goes on at normal priority",
-                 strerror(status));
-    }
 }
 
 static void check_cpu(long cpu) {
@@ -374,8 +419,11 @@ static uint32_t drive_flags(double x, double F) {
     return flags;
 }
 
+/* The stop switch, under the lock. Its release does not resume the force commanded before it: the
+ * drive stays at zero until a command arrives after the release (a reset). */
 static void press(int pressed) {
     if (pressed && !testbed.stop_pressed) testbed.counters.emergency_stops++;
+    if (!pressed && testbed.stop_pressed) testbed.drive_force = 0.0;
     testbed.stop_pressed = pressed;
 }
 
@@ -427,7 +475,7 @@ static void send_to(const uint8_t *data, size_t size, const struct sockaddr *to,
         char text[96];
         failed = 1;
         receiver_address_text(to, to_size, text, sizeof text);
-        warn("cannot answer %s: %s (only the first failure is logged)", text, strerror(errno));
+        testbed_note("cannot answer %s: %s (only the first failure is logged)", text, strerror(errno));
     }
 }
 
@@ -463,8 +511,8 @@ static void *network(void *unused) {
                 send_to(state, sizeof state, (struct sockaddr *)&from, from_size);
             } else if (!mac_failed) { /* the command is acted on, its answer cannot be sealed: not sent */
                 mac_failed = 1;
-                warn("libcrypto failed to MAC the answer to command %" PRIu64 ": not sent (only the first failure "
-                     "is logged)", result.command.sequence);
+                testbed_note("libcrypto failed to MAC the answer to command %" PRIu64 ": not sent (only the first "
+                             "failure is logged)", result.command.sequence);
             }
             break;
         case RECEIVER_NOTHING:
@@ -486,6 +534,7 @@ static int tick(void) {
     pthread_mutex_lock(&testbed.lock);
     if (testbed.stopping) {
         pthread_mutex_unlock(&testbed.lock);
+        hardware_write_force(0.0); /* the control thread's last call, before any thread is stopped */
         return 0;
     }
     press(pressed);
@@ -557,14 +606,36 @@ static void report(struct counters *logged) {
     *logged = c;
 }
 
-static void start_thread(pthread_t *thread, void *(*run)(void *)) {
+/* A thread of the program; with --priority in SCHED_FIFO at ``priority``, and if that is refused at
+ * normal priority, with a warning that names the missing right (once: both threads need the same). */
+static void start_thread(pthread_t *thread, void *(*run)(void *), int priority) {
+    static int refused;
     pthread_attr_t attributes;
-    int status;
-    pthread_attr_init(&attributes);
-    pthread_attr_setstacksize(&attributes, STACK_SIZE);
-    pthread_attr_setinheritsched(&attributes, PTHREAD_INHERIT_SCHED); /* --priority's class */
-    status = pthread_create(thread, &attributes, run, NULL);
-    pthread_attr_destroy(&attributes);
+    int status = EPERM;
+    if (testbed.settings.priority && !refused) {
+        struct sched_param parameter;
+        memset(&parameter, 0, sizeof parameter);
+        parameter.sched_priority = priority;
+        pthread_attr_init(&attributes);
+        pthread_attr_setstacksize(&attributes, STACK_SIZE);
+        pthread_attr_setinheritsched(&attributes, PTHREAD_EXPLICIT_SCHED);
+        pthread_attr_setschedpolicy(&attributes, SCHED_FIFO);
+        pthread_attr_setschedparam(&attributes, &parameter);
+        status = pthread_create(thread, &attributes, run, NULL);
+        pthread_attr_destroy(&attributes);
+        if (status == EPERM || status == EINVAL) {
+            refused = 1;
+            warn("--priority: the real-time scheduling class SCHED_FIFO was refused (%s); it needs root, CAP_SYS_NICE "
+                 "or an rtprio limit (ulimit -r, /etc/security/limits.conf); the run goes on at normal priority",
+                 strerror(status));
+        }
+    }
+    if (!testbed.settings.priority || refused) {
+        pthread_attr_init(&attributes);
+        pthread_attr_setstacksize(&attributes, STACK_SIZE);
+        status = pthread_create(thread, &attributes, run, NULL);
+        pthread_attr_destroy(&attributes);
+    }
     if (status != 0) fail("cannot start a thread: %s", strerror(status));
 }
 
@@ -585,7 +656,10 @@ int main(int argc, char **argv) {
     if (s->lockstep && !hardware_is_simulated)
         refuse("--clock lockstep: only the simulated crane has a lockstep clock; a real crane moves by itself, use "
                "--clock realtime");
-    if (s->key_file && keyfile_load(s->key_file, key, error, sizeof error) != 0) refuse("--key: %s", error);
+    if (s->key_file && keyfile_load(s->key_file, key, error, sizeof error) != 0) {
+        OPENSSL_cleanse(key, sizeof key);
+        refuse("--key: %s", error);
+    }
     memset(&hints, 0, sizeof hints);
     hints.ai_family = AF_UNSPEC;
     hints.ai_socktype = SOCK_DGRAM;
@@ -600,7 +674,7 @@ int main(int argc, char **argv) {
                "ends and name it (docs/testbed-protocol.md, \"Keys\")", host);
     }
     if (s->peer) peer_size = resolve_peer(s->peer, bound->ai_family, &peer);
-    if (!receiver_init(&testbed.receiver, key, s->peer ? (struct sockaddr *)&peer : NULL, peer_size, stderr)) {
+    if (!receiver_init(&testbed.receiver, key, s->peer ? (struct sockaddr *)&peer : NULL, peer_size, note_line)) {
         char reason[256] = "no error reported";
         if (ERR_peek_last_error()) ERR_error_string_n(ERR_peek_last_error(), reason, sizeof reason);
         fail("libcrypto cannot prepare HMAC-SHA256 with the key (%s): the testbed needs OpenSSL 3's default "
@@ -636,8 +710,8 @@ int main(int argc, char **argv) {
     testbed.latest.rates = hardware_read_encoders(&testbed.latest.x, &testbed.latest.theta, &testbed.latest.x_dot,
                                                   &testbed.latest.theta_dot);
     testbed.start = monotonic();
-    start_thread(&network_thread, network);
-    if (!s->lockstep) start_thread(&control_thread, control);
+    if (!s->lockstep) start_thread(&control_thread, control, CONTROL_PRIORITY);
+    start_thread(&network_thread, network, NETWORK_PRIORITY);
     printf(NAME ": %s testbed listening on %s\n", s->lockstep ? "lockstep" : "realtime", address_text);
     fflush(stdout);
 
@@ -645,12 +719,18 @@ int main(int argc, char **argv) {
     for (;;) {
         const struct timespec look = {0, 100000000L}; /* how often the threads' counts are logged */
         const int received = sigtimedwait(&signals, NULL, &look);
+        write_notes();
         report(&logged);
         if (received == SIGTERM || received == SIGINT) break;
     }
+    /* zero force first: the control thread writes it at its next tick and ends (joined at once); in
+     * lockstep, the network thread writes forces only under the lock, so main writes it there */
     pthread_mutex_lock(&testbed.lock);
     testbed.stopping = 1;
+    testbed.drive_force = 0.0;
+    if (s->lockstep) hardware_write_force(0.0);
     pthread_mutex_unlock(&testbed.lock);
+    if (!s->lockstep) pthread_join(control_thread, NULL);
     while (!done) { /* again and again: a signal just before recvfrom would not interrupt it */
         const struct timespec pause = {0, 10000000L};
         pthread_kill(network_thread, SIGUSR1);
@@ -660,10 +740,10 @@ int main(int argc, char **argv) {
         pthread_mutex_unlock(&testbed.lock);
     }
     pthread_join(network_thread, NULL);
-    if (!s->lockstep) pthread_join(control_thread, NULL);
     hardware_write_force(0.0);
     hardware_close();
     receiver_free(&testbed.receiver);
+    write_notes();
     report(&logged);
     {
         const struct receiver *r = &testbed.receiver;

@@ -26,6 +26,8 @@ const struct hardware_option hardware_options[] = {
     {"--set", "NAME=VALUE", "a plant parameter: M, m [kg], l [m], g [m/s^2], F_r0 [N], epsilon [m/s], "
                             "k_r [N s^2/m^2] (default crane/parameters.py TESTBED)"},
     {"--stop-file", "PATH", "the emergency stop switch: pressed while PATH exists"},
+    {"--drive-timeout", "S", "the drive's own watchdog: zero force once it has run S seconds on a force not written "
+                             "again (default 0.01)"},
     {NULL, NULL, NULL}};
 
 /* crane/parameters.py TESTBED */
@@ -35,8 +37,15 @@ static double theta_resolution = 0.1 * (PI / 180.0); /* [rad], as math.radians(0
 static int rates;
 static const char *stop_file;
 static double y[4]; /* x [m], x_dot [m/s], theta [rad], theta_dot [rad/s] */
-static double force; /* [N], held until the next hardware_write_force */
-static int failed;   /* an integration failed once, and was logged */
+static double force; /* [N], as last written */
+static int failed;   /* an integration failed once, and was said */
+/* The drive's own watchdog (hardware.h): a written force is held for the advance that follows the
+ * write, whatever its length (a lockstep command's step), and then for at most drive_timeout [s]
+ * of advances without a new write, after which the drive delivers zero force. */
+static double drive_timeout = 0.01;
+static double unrefreshed; /* [s] advanced on the force since the advance that followed its write */
+static int fresh;          /* a force was written and no advance has run on it yet */
+static unsigned long long drive_timeouts; /* advances run at zero force by the drive's watchdog */
 
 /* Dormand & Prince (1980), as crane/integrate.py: each constant the same division of integers */
 static const double A21 = 1.0 / 5.0;
@@ -168,6 +177,14 @@ int hardware_set_option(const char *name, const char *value, char *error, size_t
         return 0;
     }
     if (strcmp(name, "--set") == 0) return set_parameter(value, error, error_size);
+    if (strcmp(name, "--drive-timeout") == 0) {
+        if (number(value, &v) != 0 || !(v > 0.0)) {
+            snprintf(error, error_size, "--drive-timeout '%s': expected a time > 0 [s]", value);
+            return -1;
+        }
+        drive_timeout = v;
+        return 0;
+    }
     if (strcmp(name, "--x-resolution") == 0 || strcmp(name, "--theta-resolution") == 0) {
         const int x = name[2] == 'x';
         if (number(value, &v) != 0 || !(v > 0.0)) {
@@ -189,6 +206,8 @@ int hardware_open(char *error, size_t error_size) {
     (void)error_size;
     memset(y, 0, sizeof y); /* at rest, the load hanging straight down */
     force = 0.0;
+    fresh = 0;
+    unrefreshed = 0.0;
     return 0;
 }
 
@@ -202,7 +221,11 @@ int hardware_read_encoders(double *x, double *theta, double *x_dot, double *thet
     return rates;
 }
 
-void hardware_write_force(double F_a) { force = F_a; }
+void hardware_write_force(double F_a) {
+    force = F_a;
+    fresh = 1;
+    unrefreshed = 0.0;
+}
 
 int hardware_read_stop_switch(void) {
     struct stat status;
@@ -210,9 +233,18 @@ int hardware_read_stop_switch(void) {
 }
 
 void hardware_advance(double seconds) {
-    if (advance(y, force, seconds) != 0 && !failed) {
-        failed = 1; /* logged once: the parameters, not a moment, are at fault */
-        fprintf(stderr, "crane-testbed-c: the simulated crane could not be integrated over %g s with F_a = %g N "
-                "(%d sub-steps, rtol = atol = %g); it stays where it was\n", seconds, force, MAX_SUBSTEPS, TOLERANCE);
+    double F = force;
+    if (fresh) {
+        fresh = 0;
+    } else if ((unrefreshed += seconds) > drive_timeout * (1.0 + 1e-9) && F != 0.0) { /* beyond it, not by rounding */
+        F = 0.0; /* not refreshed: the drive's own watchdog */
+        drive_timeouts++;
+    }
+    if (advance(y, F, seconds) != 0 && !failed) {
+        failed = 1; /* said once: the parameters, not a moment, are at fault */
+        testbed_note("the simulated crane could not be integrated over %g s with F_a = %g N (%d sub-steps, rtol = "
+                     "atol = %g); it stays where it was", seconds, F, MAX_SUBSTEPS, TOLERANCE);
     }
 }
+
+unsigned long long hardware_sim_drive_timeouts(void) { return drive_timeouts; }

@@ -1,6 +1,7 @@
 #include "receiver.h"
 
 #include <stdarg.h>
+#include <stdio.h>
 #include <string.h>
 
 #include <netdb.h>
@@ -9,7 +10,7 @@
 #include <openssl/rand.h>
 
 int receiver_init(struct receiver *receiver, const uint8_t key[PROTOCOL_KEY_SIZE], const struct sockaddr *peer,
-                  socklen_t peer_size, FILE *log) {
+                  socklen_t peer_size, receiver_log *log) {
     int keyed;
     memset(receiver, 0, sizeof *receiver); /* the sessions' keys without a context */
     keyed = protocol_key_init(&receiver->key, key);
@@ -64,15 +65,15 @@ static int first(struct receiver *receiver, enum protocol_verdict verdict) {
 
 static void say(const struct receiver *receiver, enum protocol_verdict verdict, const struct sockaddr *from,
                 socklen_t from_size, const char *format, ...) {
-    char sender[96];
+    char sender[96], reason[512], line[768];
     va_list arguments;
     receiver_address_text(from, from_size, sender, sizeof sender);
-    fprintf(receiver->log, "crane-testbed-c: dropped a datagram from %s (%s): ", sender, protocol_verdict_name(verdict));
     va_start(arguments, format);
-    vfprintf(receiver->log, format, arguments);
+    vsnprintf(reason, sizeof reason, format, arguments);
     va_end(arguments);
-    fputs("; further ones are counted, not logged\n", receiver->log);
-    fflush(receiver->log);
+    snprintf(line, sizeof line, "dropped a datagram from %s (%s): %s; further ones are counted, not logged", sender,
+             protocol_verdict_name(verdict), reason);
+    receiver->log(line);
 }
 
 /* Only HELLOs with a valid MAC are remembered, so the buckets see the honest bridges' random
@@ -147,17 +148,18 @@ static enum receiver_action hello(struct receiver *receiver, const uint8_t *data
         OPENSSL_cleanse(session_key, sizeof session_key);
         protocol_key_free(&session.key);
         if (receiver->log)
-            fprintf(receiver->log, "crane-testbed-c: libcrypto failed to derive or prepare a session key, or to MAC "
-                    "its WELCOME: no session, no WELCOME\n");
+            receiver->log("libcrypto failed to derive or prepare a session key, or to MAC its WELCOME: no session, "
+                          "no WELCOME");
         return RECEIVER_NOTHING;
     }
     OPENSSL_cleanse(session_key, sizeof session_key);
     protocol_key_free(&receiver->pending.key); /* a previous pending session is given up: its bridge tried again */
-    receiver->pending = session; /* the key moves in: session goes out of scope */
+    receiver->pending = session; /* the key moves in */
+    OPENSSL_cleanse(&session, sizeof session); /* and leaves no copy of its bytes on the stack */
     receiver->handshakes++;
     return RECEIVER_WELCOME;
 no_randomness:
-    if (receiver->log) fprintf(receiver->log, "crane-testbed-c: RAND_bytes failed: no random session, no WELCOME\n");
+    if (receiver->log) receiver->log("RAND_bytes failed: no random session, no WELCOME");
     return RECEIVER_NOTHING;
 }
 
@@ -201,7 +203,7 @@ static enum receiver_action command(struct receiver *receiver, const uint8_t *da
     if (session == &receiver->pending) { /* its first valid COMMAND: the bridge has the key; the old session ends */
         protocol_key_free(&receiver->current.key);
         receiver->current = receiver->pending; /* the key moves to current */
-        memset(&receiver->pending, 0, sizeof receiver->pending); /* not open, no context: not freed twice */
+        OPENSSL_cleanse(&receiver->pending, sizeof receiver->pending); /* not open, no context, no bytes left */
         session = &receiver->current;
     }
     result->command = command;

@@ -8,7 +8,6 @@
 #define TESTBED_RECEIVER_H
 
 #include <stdint.h>
-#include <stdio.h>
 #include <sys/socket.h>
 
 #include "protocol.h"
@@ -24,6 +23,10 @@ struct receiver_session {
     uint64_t last_sequence;  /* of the last COMMAND acted on; 0 before the first */
 };
 
+/* Where a receiver says what it drops: a whole line, without its end (the program's queue, which
+ * never blocks the caller). */
+typedef void receiver_log(const char *line);
+
 /* Not thread-safe: one thread calls receiver_receive (the keys' contexts are worked in). */
 struct receiver {
     struct protocol_key key; /* the pre-shared key K */
@@ -38,7 +41,7 @@ struct receiver {
     unsigned next_nonce, nonce_count;
     uint64_t dropped[PROTOCOL_VERDICTS]; /* by verdict; dropped[PROTOCOL_VALID] stays 0 */
     uint64_t handshakes;                 /* WELCOMEs given */
-    FILE *log;                           /* the first drop of each kind is logged here; NULL: silent */
+    receiver_log *log;                   /* the first drop of each kind is said here; NULL: silent */
     int (*random)(unsigned char *buffer, int size); /* RAND_bytes; replaced by the worked example */
 };
 
@@ -61,7 +64,7 @@ struct receiver_result {
  * HMAC context (then it acts on no datagram: a HELLO's MAC cannot be checked). Either way
  * receiver_free frees it. */
 int receiver_init(struct receiver *receiver, const uint8_t key[PROTOCOL_KEY_SIZE], const struct sockaddr *peer,
-                  socklen_t peer_size, FILE *log);
+                  socklen_t peer_size, receiver_log *log);
 
 /* Frees the keys' contexts (the pre-shared key's and the sessions') and wipes the keys. */
 void receiver_free(struct receiver *receiver);

@@ -6,6 +6,7 @@
  *   bench N       the cost of sealing and verifying, and of dropping a forgery [ns/datagram]
  */
 #include <inttypes.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -13,8 +14,12 @@
 
 #include <netinet/in.h>
 
+#include "hardware.h"
 #include "protocol.h"
 #include "receiver.h"
+
+/* the simulated crane's count of advances its drive ran at zero force (hardware_sim.c) */
+unsigned long long hardware_sim_drive_timeouts(void);
 
 #define SESSION 0x12345678u /* the worked example's */
 
@@ -187,9 +192,23 @@ static void release(struct bridge *bridge, struct receiver *receiver) {
     receiver_free(receiver);
 }
 
+/* the receiver's lines, on stderr: the self-test has one thread */
+static void say(const char *line) { fprintf(stderr, "testbed-selftest: %s\n", line); }
+
+/* the simulated crane's messages (hardware.h), on stderr */
+void testbed_note(const char *format, ...) {
+    va_list arguments;
+    fputs("testbed-selftest: ", stderr);
+    va_start(arguments, format);
+    vfprintf(stderr, format, arguments);
+    va_end(arguments);
+    fputc('\n', stderr);
+}
+
 /* a bridge with the key of these bytes and no session, and a receiver with the key: 1 (both to be
  * released), or 0 with the reason on stderr (nothing to release) */
-static int prepare(struct bridge *bridge, struct receiver *receiver, const uint8_t key[PROTOCOL_KEY_SIZE], FILE *log) {
+static int prepare(struct bridge *bridge, struct receiver *receiver, const uint8_t key[PROTOCOL_KEY_SIZE],
+                   receiver_log *log) {
     int ready;
     memset(bridge, 0, sizeof *bridge);
     ready = protocol_key_init(&bridge->key, key);
@@ -272,7 +291,7 @@ static int fuzz(long n) {
 
     /* a session by a real handshake, and its first command */
     random_bytes(key, sizeof key);
-    if (!prepare(&bridge, &receiver, key, stderr)) return 1;
+    if (!prepare(&bridge, &receiver, key, say)) return 1;
     receiver.random = seeded_random;
     if (!handshake(&bridge, &receiver)) {
         release(&bridge, &receiver);
@@ -443,6 +462,40 @@ static int bench(long n) {
     return failures ? 1 : 0;
 }
 
+/* The simulated drive's own watchdog (hardware.h): a force written once drives the cart for the
+ * advance after it and --drive-timeout (10 ms) more, then the drive delivers zero by itself; a
+ * force written at every tick drives it all along. */
+static int drive(void) {
+    char error[256];
+    double v[2][41], x, theta, theta_dot;
+    unsigned long long timeouts[2];
+    for (int refreshed = 0; refreshed < 2; refreshed++) {
+        if (hardware_set_option("--rates", NULL, error, sizeof error) != 0 ||
+            hardware_set_option("--drive-timeout", "0.01", error, sizeof error) != 0 ||
+            hardware_open(error, sizeof error) != 0) {
+            fprintf(stderr, "testbed-selftest: FAILED: the simulated crane: %s\n", error);
+            return 1;
+        }
+        hardware_write_force(900.0);
+        v[refreshed][0] = 0.0;
+        for (int k = 1; k <= 40; k++) {
+            if (refreshed) hardware_write_force(900.0);
+            hardware_advance(0.001);
+            hardware_read_encoders(&x, &theta, &v[refreshed][k], &theta_dot);
+        }
+        timeouts[refreshed] = hardware_sim_drive_timeouts();
+        hardware_close();
+    }
+    printf("drive: unrefreshed x_dot at 11, 12 and 40 ms %.6f %.6f %.6f m/s, refreshed at 40 ms %.6f m/s, watchdog "
+           "advances %llu\n", v[0][11], v[0][12], v[0][40], v[1][40], timeouts[0]);
+    for (int k = 1; k <= 11; k++) expect(v[0][k] > v[0][k - 1], "written once, the force drives the cart for 11 ms");
+    expect(v[0][12] < v[0][11] && v[0][40] < v[0][12], "then the drive's watchdog zeroes it: the cart slows down");
+    expect(timeouts[0] == 29, "29 advances at zero force");
+    for (int k = 1; k <= 40; k++) expect(v[1][k] > v[1][k - 1], "written at every tick, the force drives it all along");
+    expect(hardware_sim_drive_timeouts() == 29, "and the watchdog never trips");
+    return failures ? 1 : 0;
+}
+
 /* a count: a positive integer, all of text */
 static int count(const char *text, long *value) {
     char *end;
@@ -460,6 +513,7 @@ int main(int argc, char **argv) {
     }
     if (argc == 3 && strcmp(argv[1], "sessions") == 0 && count(argv[2], &n)) return sessions(n);
     if (argc == 3 && strcmp(argv[1], "bench") == 0 && count(argv[2], &n)) return bench(n);
-    fprintf(stderr, "usage: testbed-selftest example | fuzz N SEED | sessions N | bench N   (N > 0, SEED >= 0)\n");
+    if (argc == 2 && strcmp(argv[1], "drive") == 0) return drive();
+    fprintf(stderr, "usage: testbed-selftest example | fuzz N SEED | sessions N | bench N | drive   (N > 0, SEED >= 0)\n");
     return 2;
 }
