@@ -14,8 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from fmu_framework import cache, readme
-from fmu_framework.build import PROJECT_ROOT, VERSIONS, BuildError, build_fmu
+from fmu_framework import cache
+from fmu_framework.project import FMI_VERSIONS, PROJECT_ROOT
 
 #: model identifier -> the module that defines it
 MODELS = {
@@ -58,6 +58,7 @@ def build_all(out_dir=None, models=tuple(MODELS), log=print, fmi="2", self_conta
     ``self_contained`` with the Python runtime packed (fmu_framework/packing.py),
     ``separate_process`` with a worker process per instance as their default; returns
     {model identifier: FMU path}."""
+    from fmu_framework.build import BuildError, build_fmu  # the build machinery, only when something is built
     unknown = [name for name in models if name not in MODELS]
     if unknown:
         raise BuildError(f"unknown model(s) {', '.join(unknown)}; the models are {', '.join(MODELS)}")
@@ -74,15 +75,16 @@ def build_all(out_dir=None, models=tuple(MODELS), log=print, fmi="2", self_conta
 def fmi_versions(text):
     """The value of --fmi: "2", "3" or "2,3" -> ("2",), ("3",), ("2", "3")."""
     versions = tuple(dict.fromkeys(part.strip() for part in text.split(",")))
-    wrong = [v for v in versions if v not in VERSIONS]
+    wrong = [v for v in versions if v not in FMI_VERSIONS]
     if wrong or not versions:
-        raise argparse.ArgumentTypeError(f"{text!r}: the FMI versions built are {', '.join(VERSIONS)} "
+        raise argparse.ArgumentTypeError(f"{text!r}: the FMI versions built are {', '.join(FMI_VERSIONS)} "
                                          "(e.g. --fmi 2,3)")
     return versions
 
 
 def update_readmes(paths, log=print):
     """Rewrite the variable tables of the model READMEs from the built FMUs."""
+    from fmu_framework import readme
     for path in READMES:
         text = path.read_text(encoding="utf-8")
         updated = readme.update(text, paths)
@@ -154,6 +156,7 @@ def main(argv=None):
         if getattr(args, option) and (args.update_readmes or args.cross_check):
             parser.error(f"--update-readmes and --cross-check use the plain FMUs; build them without "
                          f"--{option.replace('_', '-')}")
+    from fmu_framework.build import BuildError
     out = args.out or default_out(args.self_contained, args.separate_process)
     if args.cross_check and "2" not in args.fmi:
         parser.error("--cross-check writes the files of the FMI 2.0 FMUs; build them (--fmi 2 or 2,3)")

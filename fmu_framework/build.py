@@ -44,7 +44,6 @@ import ast
 import dataclasses
 import hashlib
 import importlib
-import importlib.metadata
 import py_compile
 import re
 import shutil
@@ -60,8 +59,8 @@ import pythonfmu
 import pythonfmu3
 
 from . import licenses, model_description, model_description3, packing, readme, readme_html, runtime_record, zig
+from .project import PROJECT_ROOT, project_version  # noqa: F401  (build's users name them here)
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
 NATIVE = Path(__file__).resolve().parent / "native"
 #: the native code by concern: the FMI status layers, the Python runtime they bring up, and the
 #: process boundary of the separate-process mode
@@ -74,7 +73,7 @@ FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 PROJECT_PACKAGES = ("crane", "fmu_framework", "fmu_plant", "fmu_controller", "fmu_testbed", "fmu_blocks", "testbed",
                     "pythonfmu", "pythonfmu3")
 #: what a model package needs beyond crane/ and the framework: package -> [(package, modules)]
-EXTRA_SOURCES = {"fmu_testbed": [("testbed", ("__init__.py", "protocol.py", "keys.py", "link.py"))]}
+EXTRA_SOURCES = {"fmu_testbed": [("testbed", ("__init__.py", "protocol.py", "keys.py", "addresses.py", "link.py"))]}
 #: the runtime part of the framework common to both versions (build-time modules stay out of FMUs)
 FRAMEWORK_RUNTIME = ("__init__.py", "units.py", "variables.py", "model.py")
 #: Zig target, library suffix and extra flags of each operating system
@@ -152,14 +151,6 @@ INNER_LIBRARY = "pythonfmu-export"
 
 class BuildError(RuntimeError):
     """An FMU could not be built; the message says which file and why."""
-
-
-def project_version():
-    """The installed project's version, written into every modelDescription."""
-    try:
-        return importlib.metadata.version("gantry-crane-fmus")
-    except importlib.metadata.PackageNotFoundError:
-        return "0.0.0+source"
 
 
 def relocate_imports(source, depth, filename):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import platformdirs
 
-from .build import PROJECT_ROOT, project_version
+from .project import PROJECT_ROOT, project_version
 
 #: the environment variable that names the FMU cache
 VARIABLE = "GANTRY_CRANE_FMUS_CACHE"

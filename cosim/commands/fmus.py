@@ -6,7 +6,7 @@ import shutil
 from pathlib import Path
 
 import build_fmus
-from fmu_framework.build import project_version, with_separate_process
+from fmu_framework.project import project_version
 
 from ..paper import project_fmus
 from ..system import ConfigurationError
@@ -21,6 +21,7 @@ def version():
 def command_fmus(args):
     """Copy the named models' FMUs (every model by default) of each FMI version to ``args.out``,
     FMI 3.0 ones into its fmi3/ subfolder as build_fmus.py lays them out."""
+    from fmu_framework.build import with_separate_process  # the build machinery, only when copying
     versions = args.fmi
     for option in ("self_contained", "separate_process"):
         if getattr(args, option) and args.cross_check:
