@@ -10,8 +10,8 @@ import sys
 from cosim.engine.realtime import cpu_problems, prepare_process
 from crane import contract, parameters
 
-from . import keys
-from .emulator import Emulator, Faults, Settings
+from . import addresses, keys
+from .emulator import Emulator, Faults, PeerError, Settings
 
 
 #: the plant parameters --set can change, declared (with their valid ranges) as the plant FMU's
@@ -82,7 +82,8 @@ def main(argv=None):
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="realtime")
     parser.add_argument("--key", metavar="FILE",
                         help="the pre-shared key file (crane-testbed keygen); needed off loopback")
-    parser.add_argument("--peer", metavar="HOST:PORT", help="serve only datagrams from this address (default: any)")
+    parser.add_argument("--peer", metavar="HOST:PORT", help="serve only datagrams from this address, a name resolved "
+                        "as --host is ([::1]:PORT for IPv6; default: any)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE", help="a plant parameter (M, m, l, g, F_r0, epsilon, k_r)")
     parser.add_argument("--set-file", action="append", metavar="identified.json",
                         help="the plant parameters crane-cosim identify found (before any --set)")
@@ -118,6 +119,8 @@ def main(argv=None):
     peer = None
     if args.peer:
         host, _, port = args.peer.rpartition(":")
+        if host.startswith("[") and host.endswith("]"):  # [::1]:PORT
+            host = host[1:-1]
         if not host or not port.isdigit() or int(port) > 65535:
             parser.error(f"--peer {args.peer!r}: expected HOST:PORT with PORT in [0, 65535]")
         peer = (host, int(port))
@@ -136,6 +139,8 @@ def main(argv=None):
                             peer, key)
     except keys.KeyFileError as error:
         raise SystemExit(f"crane-testbed: {error}") from None
+    except PeerError as error:
+        raise SystemExit(f"crane-testbed: --peer {args.peer!r}: {error}") from None
     except OSError as error:
         advice = ("is another crane-testbed running there? Stop it, or choose another --port"
                   if error.errno == errno.EADDRINUSE else "--host must be an address of this machine")
@@ -145,7 +150,7 @@ def main(argv=None):
     # before serve() starts the 1 kHz thread, which inherits the scheduling class and the core
     for warning in prepare_process(args.priority, args.cpu, args.lock_memory)[1]:
         print(f"crane-testbed: {warning}", file=sys.stderr, flush=True)
-    print(f"crane-testbed: {args.clock} emulator listening on {emulator.address[0]}:{emulator.address[1]}", flush=True)
+    print(f"crane-testbed: {args.clock} emulator listening on {addresses.text(emulator.address)}", flush=True)
     print(f"crane-testbed: {'key file ' + args.key if args.key else 'no key (loopback only)'}", file=sys.stderr, flush=True)
     try:
         emulator.serve()

@@ -39,11 +39,15 @@ from dataclasses import dataclass, field
 from crane import integrate, parameters, plant
 from fmu_plant.crane_plant import MAX_SUBSTEPS
 
-from . import keys, protocol
+from . import addresses, keys, protocol
 from .receiver import Receiver
 
 log = logging.getLogger("crane-testbed")
 REALTIME_RATE = 1000.0  # [Hz], the real-time integration rate
+
+
+class PeerError(ValueError):
+    """A peer that cannot be resolved in the family of the address the testbed binds."""
 
 
 @dataclass
@@ -88,9 +92,14 @@ class Emulator:
         self.settings = settings or Settings()
         self.faults = faults or Faults()
         self.random = random.Random(self.faults.seed)
-        self.receiver = Receiver(key, peer)
-        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.socket.bind((host, port))
+        family, bound = addresses.resolve(host, port, passive=True)
+        try:  # the peer as the bound address is resolved: a name too, in the family of the socket
+            peer_address = addresses.resolve(*peer, family)[1] if peer else None
+        except (OSError, UnicodeError) as error:
+            raise PeerError(f"{peer[0]} is not an address of the family of {host}: {error}") from None
+        self.receiver = Receiver(key, peer_address)
+        self.socket = socket.socket(family, socket.SOCK_DGRAM)
+        self.socket.bind(bound)
         self.socket.setblocking(False)
         self.address = self.socket.getsockname()
         self.state = (0.0, 0.0, 0.0, 0.0)

@@ -99,14 +99,16 @@ def load(path):
 
 
 def is_loopback(address):
-    """Whether ``address`` (numeric, or a name resolved here) is a loopback address (127.0.0.0/8, ::1)."""
+    """Whether ``address`` (numeric, or a name resolved here, every address it has) is a loopback
+    address (127.0.0.0/8, ::1)."""
     try:
         return ipaddress.ip_address(address).is_loopback
     except ValueError:
         try:
-            return ipaddress.ip_address(socket.gethostbyname(address)).is_loopback
+            found = {info[4][0] for info in socket.getaddrinfo(address, None, socket.AF_UNSPEC, socket.SOCK_DGRAM)}
         except (OSError, UnicodeError):
             return False
+        return bool(found) and all(ipaddress.ip_address(host.split("%")[0]).is_loopback for host in found)
 
 
 def require_key_off_loopback(key, address, what):

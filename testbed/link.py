@@ -6,7 +6,7 @@ import os
 import socket
 import time
 
-from . import keys, protocol
+from . import addresses, keys, protocol
 
 
 class LinkError(ConnectionError):
@@ -19,7 +19,7 @@ class Link:
     Parameters
     ----------
     host, port : str, int
-        The testbed's address (a name is resolved once).
+        The testbed's address: IPv4 or IPv6, or a name, resolved once.
     key : bytes or None
         The pre-shared key (32 bytes), None for none: allowed on loopback only.
     timeout : float
@@ -32,16 +32,17 @@ class Link:
 
     def __init__(self, host, port, key=None, timeout=0.05, retries=3, key_source="no key"):
         try:
-            address = socket.gethostbyname(host)
-        except OSError as error:
+            family, self.peer = addresses.resolve(host, port)
+        except (OSError, UnicodeError) as error:
             raise LinkError(f"testbed host {host!r} cannot be resolved: {error}") from None
-        keys.require_key_off_loopback(key, address, "the bridge does not talk to")
-        self.peer = (address, port)
+        keys.require_key_off_loopback(key, self.peer[0], "the bridge does not talk to")
         self.auth = protocol.Authenticator(key or protocol.NO_KEY)
         self.key_source = key_source
         self.timeout, self.retries = timeout, retries
-        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.socket.bind(("127.0.0.1" if keys.is_loopback(address) else "0.0.0.0", 0))
+        self.socket = socket.socket(family, socket.SOCK_DGRAM)
+        loopback = keys.is_loopback(self.peer[0])
+        v6 = family == socket.AF_INET6
+        self.socket.bind((("::1" if v6 else "127.0.0.1") if loopback else ("::" if v6 else "0.0.0.0"), 0))
         self.session = None
         self.sequence = 0       # of the last COMMAND sent
         self.time = 0.0         # [s] of the last COMMAND sent
@@ -74,7 +75,7 @@ class Link:
                 time.sleep(min(remaining, 0.001))
                 continue
             try:
-                if address != self.peer:
+                if not addresses.same(address, self.peer):
                     raise protocol.ProtocolError(f"from {address}, not the testbed")
                 return accept(data)
             except protocol.ProtocolError:
@@ -103,7 +104,7 @@ class Link:
         cause = ("nothing listens there (the port is closed)" if self.refused else
                  f"no testbed runs there, or its key is not this bridge's ({self.key_source}): a testbed drops a "
                  "HELLO it cannot authenticate, and logs why")
-        raise LinkError(f"no session with the testbed at {self.peer[0]}:{self.peer[1]}: {self.retries + 1} "
+        raise LinkError(f"no session with the testbed at {addresses.text(self.peer)}: {self.retries + 1} "
                         f"handshakes of {self.timeout:g} s each were not answered; {cause}")
 
     def exchange(self, t, F_a, where):
@@ -116,7 +117,7 @@ class Link:
             if answer is not None:
                 return answer
             self.lost_answers += 1
-        raise LinkError(f"the testbed at {self.peer[0]}:{self.peer[1]} did not answer {where} "
+        raise LinkError(f"the testbed at {addresses.text(self.peer)} did not answer {where} "
                         f"(commands {first} to {self.sequence}): {self.retries + 1} attempts of {self.timeout:g} s "
                         "each; is crane-testbed (or the testbed) running there?")
 

@@ -8,7 +8,7 @@ import logging
 import secrets
 from dataclasses import dataclass
 
-from . import protocol
+from . import addresses, protocol
 
 log = logging.getLogger("crane-testbed")
 #: how many HELLO nonces a receiver remembers to refuse a replayed HELLO
@@ -38,16 +38,16 @@ class Receiver:
     def _drop(self, kind, address, reason):
         self.counters[kind] += 1
         if self.counters[kind] == 1:  # the first of each kind only: a flood must not flood the log
-            log.warning("dropped a datagram from %s:%s (%s): %s; further ones are counted, not logged",
-                        address[0], address[1], kind, reason)
+            log.warning("dropped a datagram from %s (%s): %s; further ones are counted, not logged",
+                        addresses.text(address), kind, reason)
 
     def handle(self, data, address):
         """What to do with one datagram: ("welcome", datagram) to send back, ("command", Command)
         to act on (answer with ``encode_state``), or None when it was dropped and counted."""
         try:
             kind, number = protocol.header(data)
-            if self.peer is not None and address != self.peer:
-                return self._drop("foreign", address, f"not from the peer {self.peer[0]}:{self.peer[1]}")
+            if self.peer is not None and not addresses.same(address, self.peer):
+                return self._drop("foreign", address, f"not from the peer {addresses.text(self.peer)}")
             if kind == protocol.HELLO:
                 return self._hello(protocol.decode(data, kind, self.auth, parsed=(kind, number)), address)
             if kind != protocol.COMMAND:
@@ -64,7 +64,7 @@ class Receiver:
         if command.sequence <= session.last:
             return self._drop("stale", address, f"command {command.sequence}, not after {session.last}")
         if session is self.pending:
-            log.info("session %d with %s:%s", number, *address)
+            log.info("session %d with %s", number, addresses.text(address))
             self.current, self.pending = session, None
         session.last = command.sequence
         return "command", command

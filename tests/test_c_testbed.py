@@ -396,11 +396,16 @@ def test_releasing_the_emergency_stop_does_not_resume_the_last_force(c_testbed, 
     with running(c_testbed, "--clock", "realtime", "--watchdog", "30", "--stop-file", stop) as testbed:
         bridge = link(testbed)
         bridge.handshake()
-        pressed = bridge.exchange(0.005, 50.0, "pressed")
-        time.sleep(0.1)
+        deadline, k = time.monotonic() + 60.0, 0  # a guard against a hang only
+        while True:  # until the control thread has read the switch: a tick after the start
+            k += 1
+            pressed = bridge.exchange(0.005 * k, 50.0, "pressed")
+            if pressed.flags & protocol.EMERGENCY_STOP or time.monotonic() > deadline:
+                break
+            time.sleep(0.01)
         stop.unlink()
         time.sleep(0.5)  # hundreds of ticks after the release, however busy the machine
-        after = bridge.exchange(0.6, 0.0, "after the release")
+        after = bridge.exchange(0.005 * k + 0.6, 0.0, "after the release")
         bridge.close()
     assert pressed.flags & protocol.EMERGENCY_STOP
     assert not after.flags & protocol.EMERGENCY_STOP
@@ -527,3 +532,14 @@ def test_the_control_thread_writes_zero_force_before_the_program_stops(tmp_path)
     assert testbed.returncode == 0
     writes, last = record.read_text().split()
     assert int(writes) > 0 and float(last) == 0.0
+
+
+def test_the_bridge_and_the_c_testbed_speak_ipv6(c_testbed):
+    with running(c_testbed, "--clock", "lockstep", "--host", "::1") as testbed:
+        assert testbed.address[0] == "::1"
+        bridge = link(testbed)
+        bridge.handshake()
+        answers = [bridge.exchange(0.005 * (k + 1), 10.0, "over IPv6") for k in range(3)]
+        bridge.close()
+    assert [a.sequence for a in answers] == [1, 2, 3] and answers[-1].x > 0.0
+    assert testbed.counters["answered"] == 3

@@ -239,3 +239,37 @@ def test_keygen_writes_a_key_only_its_owner_reads_and_never_overwrites_one(tmp_p
     other = tmp_path / "other.key"
     cli.main(["keygen", str(other)])
     assert keys.load(other) != key  # random, not derived from anything
+
+
+def test_a_peer_given_by_name_is_resolved_as_the_bound_address(start_emulator):
+    """--peer localhost:PORT serves the bridge on 127.0.0.1:PORT (the name resolved as the bound
+    address is, not compared as a text), and drops another sender as foreign."""
+    auth = protocol.Authenticator(protocol.NO_KEY)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:
+        peer.bind(("127.0.0.1", 0))
+        stranger.bind(("127.0.0.1", 0))
+        emulator = start_emulator(peer=("localhost", peer.getsockname()[1]))
+        stranger.sendto(protocol.encode_hello(auth, protocol.Hello(bytes(16))), emulator.address)
+        peer.sendto(protocol.encode_hello(auth, protocol.Hello(bytes(range(16)))), emulator.address)
+        peer.settimeout(30.0)  # a guard against a hang only
+        welcome = protocol.decode(peer.recv(2048), protocol.WELCOME, auth)
+    assert welcome.bridge_nonce == bytes(range(16))
+    assert emulator.counters["foreign"] == 1 and emulator.counters["handshakes"] == 1
+
+
+def test_the_bridge_and_the_emulator_speak_ipv6(start_emulator):
+    emulator = start_emulator(host="::1")
+    assert emulator.address[0] == "::1"
+    bridge = Link("::1", emulator.address[1], None, 2.0, 3)
+    bridge.handshake()
+    answers = [bridge.exchange(0.005 * (k + 1), 10.0, "over IPv6") for k in range(3)]
+    bridge.close()
+    assert [a.sequence for a in answers] == [1, 2, 3] and answers[-1].x > 0.0
+    assert emulator.counters["answered"] == 3
+
+
+def test_a_peer_that_is_not_of_the_bound_family_is_refused_by_name(capsys):
+    with pytest.raises(SystemExit) as refused:
+        cli.main(["--port", "0", "--host", "::1", "--peer", "127.0.0.1:5000"])
+    assert "--peer '127.0.0.1:5000': 127.0.0.1 is not an address of the family of ::1" in str(refused.value.code)

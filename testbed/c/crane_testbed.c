@@ -57,7 +57,7 @@ static const struct hardware_option options[] = {
     {"--port", "PORT", "UDP port (default 47800; 0: any, the line printed at start says which)"},
     {"--clock", "lockstep|realtime", "realtime (default), or lockstep: the crane moves to each command's time"},
     {"--key", "FILE", "the pre-shared key file (crane-testbed keygen FILE); none: the all-zero key, loopback only"},
-    {"--peer", "HOST:PORT", "serve only datagrams from this address (default: any)"},
+    {"--peer", "HOST:PORT", "serve only datagrams from this address, a name resolved as --host is ([::1]:PORT for IPv6; default: any)"},
     {"--watchdog", "S", "drive force zero after S seconds without a valid command (default 0.05)"},
     {"--force-limit", "N", "the most force the drive delivers [N] (default 1000)"},
     {"--travel", "MIN:MAX", "travel limits [m]: no force pushing the cart beyond them (default: none)"},
