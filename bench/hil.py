@@ -5,6 +5,7 @@ machine and with every core kept busy, side by side in one table.
 
     python bench/hil.py [--seconds 60] [--round-trips 2000] [--measures all|none,default,...]
                         [--testbeds python,c] [--load idle,busy] [--no-flood] [--no-watcher]
+                        [--no-network | --only-network]
 
 Each real-time run meets a fresh testbed in its own process, started with the same process
 measures as the master: ``crane-testbed --clock realtime`` (python) or testbed/c's program,
@@ -24,6 +25,13 @@ machine wakes, or how long it holds, a process that does nothing else.
 Then the runs "default, flooded" and "all, flooded": the same while bench/flood.py sends the
 testbed forged HELLOs as fast as one process can, each of which the testbed must check with an
 HMAC; the round trips are measured under that flood as well.
+
+Then a bad network (``--network``; ``--only-network`` runs this section alone): hil-e1-proposed in
+real time through testbed/relay.py, in a process of its own, at 0, 1 and 5 % loss, each with 0
+and 1 ms of jitter, against each testbed: the bridge's retries (answers it waited for in vain),
+the overruns and the largest lateness of the master's loop, the testbed's watchdog trips, and
+the largest difference of x and theta from the same scenario run in lockstep. A run whose
+retries all went unanswered stops, and the table says where.
 
 Last, the runs "default, watched" and "all, watched": the same with ``crane-cosim watch``
 following the run in its own process (on an X server of Xvfb's where there is no display), which
@@ -50,6 +58,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 import host  # noqa: E402
 from c_testbed import build  # noqa: E402
+from cosim_helpers import results  # noqa: E402
 from cosim.paper import project_fmus, runner
 from cosim.paper.runner import RunFailed  # noqa: E402
 from cosim import scenario  # noqa: E402
@@ -182,6 +191,81 @@ def real_time_run(seconds, measures, testbed="python", watched=False, flooded=Fa
         process.kill()
 
 
+#: the bad network's conditions: (loss, jitter [s])
+NETWORKS = [(loss, jitter) for loss in (0.0, 0.01, 0.05) for jitter in (0.0, 0.001)]
+
+
+def _stopped_counters(process):
+    """The counters a testbed prints when it stops (SIGTERM): the C program's JSON, the emulator's dict."""
+    import ast
+    process.terminate()
+    stdout, _ = process.communicate(timeout=30)
+    line = next((text for text in stdout.splitlines() if "stopped; " in text), None)
+    return ast.literal_eval(line.split("stopped; ", 1)[1]) if line else {}
+
+
+def lockstep_reference(seconds):
+    """x and theta of hil-e1-proposed against a lockstep emulator in a process of its own."""
+    process = subprocess.Popen([sys.executable, "-m", "testbed.cli", "--port", "0", "--clock", "lockstep"],
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    port = int(re.search(r":(\d+)$", process.stdout.readline().strip()).group(1))
+    try:
+        system = scenario.load("hil-e1-proposed", project_fmus.resolve)
+        system.components["plant"].parameters.update(port=port, timeout=2.0)
+        system.stop_time = seconds
+        with tempfile.TemporaryDirectory() as out:
+            runner.run(system, out)
+            rows = results(Path(out) / "results.csv")
+        return rows["plant.x"], rows["plant.theta"]
+    finally:
+        process.kill()
+
+
+def network_run(seconds, testbed, loss, jitter, reference):
+    """One real-time run through the relay: (retries, overruns, lateness max [s], watchdog trips,
+    largest |x - x_lockstep| [m] and |theta - theta_lockstep| [rad]), or the RunFailed."""
+    import numpy as np
+    process, port = _start_testbed(testbed)
+    relay = subprocess.Popen([sys.executable, "-m", "testbed.relay", "--to", f"127.0.0.1:{port}", "--loss", str(loss),
+                              "--jitter", str(jitter), "--seed", "1"], stdout=subprocess.PIPE, text=True)
+    relay_port = int(re.search(r"on 127\.0\.0\.1:(\d+),", relay.stdout.readline()).group(1))
+    try:
+        system = scenario.load("hil-e1-proposed", project_fmus.resolve)
+        system.components["plant"].parameters["port"] = relay_port
+        system.stop_time = seconds
+        with tempfile.TemporaryDirectory() as out:
+            try:
+                figures = runner.run(system, out, real_time=RealTime())["real_time"]
+            except RunFailed as failure:
+                return failure
+            rows = results(Path(out) / "results.csv")
+    finally:
+        relay.terminate()
+        relay.wait(timeout=30)
+        counters = _stopped_counters(process)
+    x, theta = reference
+    return (int(rows["plant.lost_answers"][-1]), figures["overruns"], figures["lateness_max"],
+            counters.get("watchdog_trips", 0), float(np.max(np.abs(rows["plant.x"] - x))),
+            float(np.max(np.abs(rows["plant.theta"] - theta))))
+
+
+def network_section(seconds, testbeds):
+    print(f"\nhil-e1-proposed in real time through testbed/relay.py ({seconds:g} s), against the lockstep run:\n")
+    print("| testbed | loss | jitter [ms] | retries | overruns | lateness max [ms] | watchdog trips | "
+          "max abs x diff [mm] | max abs theta diff [deg] |\n|---|---|---|---|---|---|---|---|---|")
+    reference = lockstep_reference(seconds)
+    for testbed in testbeds:
+        for loss, jitter in NETWORKS:
+            result = network_run(seconds, testbed, loss, jitter, reference)
+            head = f"| {testbed} | {loss:.0%} | {jitter * 1e3:g} |"
+            if isinstance(result, RunFailed):
+                print(f"{head} stopped: {str(result).splitlines()[0][:160]} |", flush=True)
+                continue
+            retries, overruns, late, trips, dx, dtheta = result
+            print(f"{head} {retries} | {overruns} | {late * 1e3:.2f} | {trips} | {dx * 1e3:.3f} | "
+                  f"{dtheta * 180 / 3.141592653589793:.3f} |", flush=True)
+
+
 def floor_run(seconds, measures):
     """The real-time figures of the pacing loop alone: no FMU, no testbed."""
     options = dict(MEASURES[measures])
@@ -215,6 +299,9 @@ def main():
     parser.add_argument("--load", default="idle,busy", help="idle, busy or both")
     parser.add_argument("--flood", action=argparse.BooleanOptionalAction, default=True,
                         help="also measure round trips and run default and all under a flood of forgeries")
+    parser.add_argument("--network", action=argparse.BooleanOptionalAction, default=True,
+                        help="also run hil-e1-proposed through the impairment relay at 0, 1 and 5 %% loss")
+    parser.add_argument("--only-network", action="store_true", help="run the bad network's section alone")
     parser.add_argument("--watcher", action=argparse.BooleanOptionalAction, default=True,
                         help="also run default and all with crane-cosim watch following the run (needs a display or Xvfb)")
     args = parser.parse_args()
@@ -229,6 +316,10 @@ def main():
     workspace = tempfile.TemporaryDirectory()
     if "c" in testbeds:
         C_TESTBED = build(Path(workspace.name))
+    if args.only_network:
+        network_section(args.seconds, testbeds)
+        workspace.cleanup()
+        return
     print("loopback round trips to each real-time testbed, one command a millisecond:")
     for testbed in testbeds:
         for flooded in (False, True) if args.flood else (False,):
@@ -262,6 +353,8 @@ def main():
                         _row(load, testbed, f"{measures}, {extra}",
                              real_time_run(args.seconds, measures, testbed, watched=extra == "watched",
                                            flooded=extra == "flooded"))
+    if args.network:
+        network_section(args.seconds, testbeds)
     workspace.cleanup()
 
 

@@ -37,14 +37,13 @@ sys.dont_write_bytecode, sys.pycache_prefix = False, os.environ["PYTHONPYCACHEPR
 import build_fmus  # noqa: E402
 
 
-@pytest.fixture
-def start_emulator():
-    """Start testbed emulators in threads: ``start_emulator(**Emulator arguments)``; all stop after the test."""
-    from testbed.emulator import Emulator
+def _served(make):
+    """A fixture's body: yields ``start(*arguments)``, which makes a server (``serve()`` and
+    ``stop()``) and serves it in a thread; all are stopped after the test."""
     running = []
 
-    def start(**kwargs):
-        server = Emulator(**kwargs)
+    def start(*args, **kwargs):
+        server = make(*args, **kwargs)
         thread = threading.Thread(target=server.serve, daemon=True)
         thread.start()
         running.append((server, thread))
@@ -53,6 +52,21 @@ def start_emulator():
     for server, thread in running:
         server.stop()
         thread.join(2.0)
+
+
+@pytest.fixture
+def start_emulator():
+    """Start testbed emulators in threads: ``start_emulator(**Emulator arguments)``; all stop after the test."""
+    from testbed.emulator import Emulator
+    yield from _served(Emulator)
+
+
+@pytest.fixture
+def start_relay():
+    """Start impairment relays (testbed/relay.py) in threads: ``start_relay(target, impairment)``;
+    all stop after the test."""
+    from testbed.relay import Relay
+    yield from _served(Relay)
 
 
 @pytest.fixture
