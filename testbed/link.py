@@ -86,15 +86,16 @@ class Link:
         """Open a session: HELLO and WELCOME, each attempt with a new nonce; LinkError if none is
         answered by a valid WELCOME."""
         self.refused = False
-        for _ in range(self.retries + 1):
-            nonce = os.urandom(protocol.NONCE_SIZE)
-            self.socket.sendto(protocol.encode_hello(self.auth, protocol.Hello(nonce)), self.peer)
+        nonces = []  # of this handshake's HELLOs: a WELCOME to any of them opens the session
 
-            def welcome(data):
-                answer = protocol.decode(data, protocol.WELCOME, self.auth)
-                if answer.bridge_nonce != nonce:
-                    raise protocol.ProtocolError("a WELCOME to another HELLO")
-                return answer
+        def welcome(data):
+            answer = protocol.decode(data, protocol.WELCOME, self.auth)
+            if answer.bridge_nonce not in nonces:
+                raise protocol.ProtocolError("a WELCOME to another HELLO")
+            return answer
+        for _ in range(self.retries + 1):
+            nonces.append(os.urandom(protocol.NONCE_SIZE))
+            self.socket.sendto(protocol.encode_hello(self.auth, protocol.Hello(nonces[-1])), self.peer)
             answer = self._receive(time.monotonic() + self.timeout, welcome)
             if answer is not None:
                 self.session = protocol.Session.derive(self.auth.key, answer)

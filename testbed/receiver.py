@@ -13,6 +13,10 @@ from . import addresses, protocol
 log = logging.getLogger("crane-testbed")
 #: how many HELLO nonces a receiver remembers to refuse a replayed HELLO
 NONCES_REMEMBERED = 4096
+#: how many sessions may be pending at once (docs/testbed-protocol.md, "The handshake"): a HELLO
+#: that comes, replayed or reordered, between an honest bridge's HELLO and its first COMMAND
+#: takes a slot of its own, the oldest when all are taken, rather than the bridge's
+PENDING = 4
 #: the counters of what a receiver drops, in the order of its checks
 DROPS = ("malformed", protocol.OLD_VERSION, "foreign", protocol.OTHER_SESSION, protocol.BAD_MAC, "stale")
 
@@ -24,13 +28,15 @@ class _Session:
 
 
 class Receiver:
-    """Protocol state of the testbed: the pre-shared key, the current and the pending session,
-    the HELLO nonces seen, and ``counters`` (``DROPS`` and ``handshakes``)."""
+    """Protocol state of the testbed: the pre-shared key, the current session and up to PENDING
+    pending ones (oldest first), the HELLO nonces seen, and ``counters`` (``DROPS`` and
+    ``handshakes``)."""
 
     def __init__(self, key=None, peer=None):
         self.auth = protocol.Authenticator(key or protocol.NO_KEY)
         self.peer = peer  # only datagrams from this address are served, when given
-        self.current = self.pending = None
+        self.current = None
+        self.pending = []
         self._nonces = collections.deque(maxlen=NONCES_REMEMBERED)
         self._nonce_set = set()
         self.counters = dict.fromkeys((*DROPS, "handshakes"), 0)
@@ -52,7 +58,7 @@ class Receiver:
                 return self._hello(protocol.decode(data, kind, self.auth, parsed=(kind, number)), address)
             if kind != protocol.COMMAND:
                 raise protocol.ProtocolError(f"a {protocol.NAMES[kind]}, which a testbed does not take")
-            session = next((s for s in (self.current, self.pending) if s and s.session.number == number), None)
+            session = next((s for s in (self.current, *self.pending) if s and s.session.number == number), None)
             if session is None:
                 raise protocol.ProtocolError(f"session {number}, which is not this testbed's", protocol.OTHER_SESSION)
             command = protocol.decode(data, kind, session.session.auth, number, parsed=(kind, number))
@@ -63,9 +69,9 @@ class Receiver:
             return self._drop(error.kind, address, reason)
         if command.sequence <= session.last:
             return self._drop("stale", address, f"command {command.sequence}, not after {session.last}")
-        if session is self.pending:
+        if session is not self.current:  # a pending one's first COMMAND: the others are given up
             log.info("session %d with %s", number, addresses.text(address))
-            self.current, self.pending = session, None
+            self.current, self.pending = session, []
         session.last = command.sequence
         return "command", command
 
@@ -76,11 +82,12 @@ class Receiver:
             self._nonce_set.discard(self._nonces[0])
         self._nonces.append(hello.nonce)
         self._nonce_set.add(hello.nonce)
+        taken = {0, *(s.session.number for s in (self.current, *self.pending) if s)}
         number = 0
-        while number in (0, self.current and self.current.session.number):
+        while number in taken:
             number = secrets.randbits(32)
         welcome = protocol.Welcome(number, hello.nonce, secrets.token_bytes(protocol.NONCE_SIZE))
-        self.pending = _Session(protocol.Session.derive(self.auth.key, welcome))
+        self.pending = [*self.pending[-(PENDING - 1):], _Session(protocol.Session.derive(self.auth.key, welcome))]
         self.counters["handshakes"] += 1
         return "welcome", protocol.encode_welcome(self.auth, welcome)
 

@@ -25,11 +25,28 @@ int receiver_init(struct receiver *receiver, const uint8_t key[PROTOCOL_KEY_SIZE
     return keyed;
 }
 
+/* Gives up every pending session: keys freed, no bytes left. */
+static void give_up_pending(struct receiver *receiver) {
+    for (int i = 0; i < RECEIVER_PENDING; i++) {
+        protocol_key_free(&receiver->pending[i].key);
+        OPENSSL_cleanse(&receiver->pending[i], sizeof receiver->pending[i]);
+    }
+    receiver->next_pending = 0;
+}
+
 void receiver_free(struct receiver *receiver) {
     protocol_key_free(&receiver->key);
     protocol_key_free(&receiver->current.key);
-    protocol_key_free(&receiver->pending.key);
-    receiver->current.open = receiver->pending.open = 0;
+    receiver->current.open = 0;
+    give_up_pending(receiver);
+}
+
+/* Whether ``number`` is the current or a pending session's. */
+static int in_use(const struct receiver *receiver, uint32_t number) {
+    if (receiver->current.open && receiver->current.number == number) return 1;
+    for (int i = 0; i < RECEIVER_PENDING; i++)
+        if (receiver->pending[i].open && receiver->pending[i].number == number) return 1;
+    return 0;
 }
 
 void receiver_address_text(const struct sockaddr *address, socklen_t size, char *text, size_t text_size) {
@@ -140,7 +157,7 @@ static enum receiver_action hello(struct receiver *receiver, const uint8_t *data
         if (receiver->random(number_bytes, sizeof number_bytes) != 1) goto no_randomness;
         session.number = (uint32_t)number_bytes[0] | (uint32_t)number_bytes[1] << 8 |
                          (uint32_t)number_bytes[2] << 16 | (uint32_t)number_bytes[3] << 24;
-    } while (session.number == 0 || (receiver->current.open && session.number == receiver->current.number));
+    } while (session.number == 0 || in_use(receiver, session.number));
     if (receiver->random(testbed_nonce, sizeof testbed_nonce) != 1) goto no_randomness;
     if (!protocol_session_key(&receiver->key, bridge_nonce, testbed_nonce, session.number, session_key) ||
         !protocol_key_init(&session.key, session_key) ||
@@ -153,8 +170,11 @@ static enum receiver_action hello(struct receiver *receiver, const uint8_t *data
         return RECEIVER_NOTHING;
     }
     OPENSSL_cleanse(session_key, sizeof session_key);
-    protocol_key_free(&receiver->pending.key); /* a previous pending session is given up: its bridge tried again */
-    receiver->pending = session; /* the key moves in */
+    /* the oldest pending session, if all slots are taken, is given up */
+    struct receiver_session *slot = &receiver->pending[receiver->next_pending];
+    receiver->next_pending = (receiver->next_pending + 1) % RECEIVER_PENDING;
+    protocol_key_free(&slot->key);
+    *slot = session; /* the key moves in */
     OPENSSL_cleanse(&session, sizeof session); /* and leaves no copy of its bytes on the stack */
     receiver->handshakes++;
     return RECEIVER_WELCOME;
@@ -171,8 +191,8 @@ static enum receiver_action command(struct receiver *receiver, const uint8_t *da
     enum protocol_verdict verdict;
     if (receiver->current.open && header->session == receiver->current.number)
         session = &receiver->current;
-    else if (receiver->pending.open && header->session == receiver->pending.number)
-        session = &receiver->pending;
+    for (int i = 0; !session && i < RECEIVER_PENDING; i++)
+        if (receiver->pending[i].open && header->session == receiver->pending[i].number) session = &receiver->pending[i];
     if (!session) {
         if (first(receiver, PROTOCOL_OTHER_SESSION))
             say(receiver, PROTOCOL_OTHER_SESSION, from, from_size, "a COMMAND of session %lu, neither the current "
@@ -200,10 +220,12 @@ static enum receiver_action command(struct receiver *receiver, const uint8_t *da
         return RECEIVER_NOTHING;
     }
     session->last_sequence = command.sequence;
-    if (session == &receiver->pending) { /* its first valid COMMAND: the bridge has the key; the old session ends */
+    if (session != &receiver->current) { /* a pending one's first valid COMMAND: the bridge has the key; the old
+                                            session ends, and the other pending ones are given up */
         protocol_key_free(&receiver->current.key);
-        receiver->current = receiver->pending; /* the key moves to current */
-        OPENSSL_cleanse(&receiver->pending, sizeof receiver->pending); /* not open, no context, no bytes left */
+        receiver->current = *session; /* the key moves to current */
+        OPENSSL_cleanse(session, sizeof *session); /* not open, no context, no bytes left */
+        give_up_pending(receiver);
         session = &receiver->current;
     }
     result->command = command;

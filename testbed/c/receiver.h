@@ -14,6 +14,10 @@
 
 enum { RECEIVER_NONCES = 4096 };                   /* the HELLO nonces remembered, the latest ones */
 enum { RECEIVER_BUCKETS = 2 * RECEIVER_NONCES };   /* of the nonce lookup, a power of 2 */
+/* sessions pending at once, as testbed/receiver.py's PENDING: a HELLO that comes, replayed or
+ * reordered, between an honest bridge's HELLO and its first COMMAND takes a slot of its own (the
+ * oldest when all are taken), not the bridge's */
+enum { RECEIVER_PENDING = 4 };
 
 struct receiver_session {
     int open;
@@ -30,7 +34,9 @@ typedef void receiver_log(const char *line);
 /* Not thread-safe: one thread calls receiver_receive (the keys' contexts are worked in). */
 struct receiver {
     struct protocol_key key; /* the pre-shared key K */
-    struct receiver_session current, pending;
+    struct receiver_session current;
+    struct receiver_session pending[RECEIVER_PENDING]; /* a ring: the next HELLO takes pending[next_pending] */
+    unsigned next_pending;
     int has_peer; /* only datagrams from peer are served */
     struct sockaddr_storage peer;
     socklen_t peer_size;

@@ -103,8 +103,8 @@ static int example(void) {
     expect(protocol_session_key(&key, bridge_nonce, testbed_nonce, SESSION, session_bytes) &&
            protocol_key_init(&session_key, session_bytes), "derive the session key");
     print_hex("session_key", session_bytes, sizeof session_bytes);
-    expect(receiver.pending.open && receiver.pending.number == SESSION && receiver.pending.key.context &&
-           memcmp(receiver.pending.key.bytes, session_bytes, sizeof session_bytes) == 0,
+    expect(receiver.pending[0].open && receiver.pending[0].number == SESSION && receiver.pending[0].key.context &&
+           memcmp(receiver.pending[0].key.bytes, session_bytes, sizeof session_bytes) == 0,
            "the receiver's pending session");
 
     expect(protocol_encode_command(&session_key, SESSION, &sent, command) == sizeof command, "encode the COMMAND");
@@ -113,7 +113,7 @@ static int example(void) {
                             &result) == RECEIVER_COMMAND && result.command.sequence == sent.sequence &&
            result.command.time == sent.time && result.command.F_a == sent.F_a && result.session == SESSION &&
            result.session_key == &receiver.current.key && receiver.current.open &&
-           receiver.current.number == SESSION && !receiver.pending.open && !receiver.pending.key.context,
+           receiver.current.number == SESSION && !receiver.pending[0].open && !receiver.pending[0].key.context,
            "the receiver acts on the COMMAND, and its session is the current one");
     expect(receiver_receive(&receiver, command, sizeof command, (const struct sockaddr *)&from, sizeof from,
                             &result) == RECEIVER_NOTHING && receiver.dropped[PROTOCOL_STALE] == 1,
@@ -356,8 +356,9 @@ static int fuzz(long n) {
 }
 
 /* N handshakes into one receiver, each with the receiver's pending session before it in one of
- * three ends: taken up by a COMMAND (the key becomes the current one, the current one's is freed),
- * given up (the next HELLO's key replaces it), or given up while the current session goes on. */
+ * three ends: taken up by a COMMAND (the key becomes the current one, the current one's and the
+ * other pending ones' are freed), left pending (the next HELLO's session pends beside it), or left
+ * pending while the current session goes on. */
 static int sessions(long n) {
     static struct receiver receiver;
     struct receiver_result result;
