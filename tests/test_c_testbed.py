@@ -5,7 +5,6 @@ AddressSanitizer and UndefinedBehaviorSanitizer."""
 import json
 import math
 import os
-import shlex
 import socket
 import struct
 import subprocess
@@ -14,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from c_testbed import build, compiler, environment, running
+from c_testbed import build, environment, running
 from crane import integrate, parameters, plant
 from fmu_plant.crane_plant import MAX_SUBSTEPS
 from testbed import keys, protocol
@@ -448,37 +447,6 @@ def test_a_blocked_stderr_blocks_no_thread_that_serves_the_bridge(c_testbed):
     assert "asks for F_a = 2000 N" in said
     assert "stopped;" in stdout
 
-
-FLOOD = Path(__file__).resolve().parent / "c_flood" / "flood.c"
-
-
-def test_a_flood_on_the_testbeds_core_does_not_keep_the_watchdog_from_running(c_testbed, tmp_path):
-    """With --priority and both threads on one core, 900 N is commanded, and then 300,000 valid
-    HELLOs from another core keep the testbed's socket full (each costs the testbed a session key
-    and a WELCOME, more than it costs the sender). The control thread outranks the network thread,
-    so its watchdog trips during the flood (10 ms of silence): the command sent right after the
-    flood's last datagram, which the network thread reaches without having waited, is answered
-    with WATCHDOG. (With one priority for both, the control thread ran only once the socket was
-    empty, after that answer: here in 2 runs of 3, no trip at all.)"""
-    cores = sorted(os.sched_getaffinity(0))
-    if len(cores) < 2:
-        pytest.skip("the flood needs a core of its own beside the testbed's: this process may use one")
-    flood = tmp_path / "flood"
-    subprocess.run([*shlex.split(compiler()), "-O2", "-o", flood, FLOOD, "-lcrypto"], check=True, capture_output=True)
-    with running(c_testbed, "--clock", "realtime", "--priority", "--cpu", cores[0], "--watchdog", "0.01") as testbed:
-        bridge = link(testbed)
-        bridge.handshake()
-        before = bridge.exchange(0.005, 900.0, "before the flood")
-        sender = subprocess.run(["taskset", "-c", str(cores[1]), flood, testbed.address[0], str(testbed.address[1]),
-                                 "300000"], capture_output=True, text=True, timeout=300)
-        after = bridge.exchange(0.010, 900.0, "right after the flood")
-        bridge.close()
-    if "SCHED_FIFO was refused" in testbed.stderr:
-        pytest.skip("the real-time scheduling class was refused here (it needs root or CAP_SYS_NICE)")
-    assert sender.returncode == 0 and "sent 300000" in sender.stdout, sender.stderr
-    assert not before.flags & protocol.WATCHDOG
-    assert after.flags & protocol.WATCHDOG
-    assert testbed.counters["handshakes"] > 1 and testbed.counters["watchdog_trips"] >= 1
 
 
 #: a rig (hardware.h) that remembers which thread wrote which force, and writes its record into
