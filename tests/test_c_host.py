@@ -130,19 +130,36 @@ def test_unloading_and_loading_the_fmus_again_five_times(loop):
         assert line.endswith(": no, still mapped" if "CranePlant.so" in line else ": yes"), line
 
 
-def test_a_standard_library_without_site_packages_is_enough(loop, master_e1, tmp_path):
-    """The FMU imports nothing from outside it but the standard library: a Python home whose
-    site-packages is empty (the real standard library, linked) runs E1 as the master does."""
+def _home_of_our_python(folder):
+    """A Python home in ``folder``: this Python's standard library, linked, and an empty
+    site-packages. Returns (the home, its site-packages)."""
     stdlib = Path(sys.base_prefix) / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}"
-    home = tmp_path / "home"
+    home = folder / "home"
     view = home / "lib" / stdlib.name
     (view / "site-packages").mkdir(parents=True)
     for entry in stdlib.iterdir():
         if entry.name != "site-packages":
             (view / entry.name).symlink_to(entry)
+    return home, view / "site-packages"
+
+
+def test_a_standard_library_without_site_packages_is_enough(loop, master_e1, tmp_path):
+    """The FMU imports nothing from outside it but the standard library: a Python home whose
+    site-packages is empty (the real standard library, linked) runs E1 as the master does."""
+    home, _ = _home_of_our_python(tmp_path)
     done = loop("--log", env=_environment(PYTHONHOME=str(home), PYTHONNOUSERSITE="1"))
     _assert_equals_master(_rows(done)[1], master_e1)
     assert f"home {home}" in done.stderr
+
+
+def test_a_pth_file_of_the_pythons_site_packages_is_never_run(loop, master_e1, tmp_path):
+    """An installed Python starts without its site module: a .pth file in its site-packages that
+    would end the process (as a broken package's can) is never run, and E1 runs as the master's."""
+    home, site_packages = _home_of_our_python(tmp_path)
+    (site_packages / "broken.pth").write_text("import os; os._exit(3)\n")
+    done = loop("--log", env=_environment(PYTHONHOME=str(home), PYTHONNOUSERSITE="1"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    _assert_equals_master(_rows(done)[1], master_e1)
 
 
 def test_no_python_found_is_one_message_with_every_place_tried(loop, fmus, tmp_path):
