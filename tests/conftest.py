@@ -128,14 +128,25 @@ def vendor3_fmu(tmp_path_factory):
     return c_fmu(tmp_path_factory.mktemp("vendor3"), VENDOR3, "VendorCrane3")
 
 
+def _misbehaving(tmp_path_factory, fmi):
+    from fmpy import extract, read_model_description
+    from fmu_framework.build import build_fmu
+    path = build_fmu("misbehaving.models", "Misbehaving", tmp_path_factory.mktemp(f"misbehaving{fmi}"),
+                     log=lambda line: None, fmi=fmi)
+    description = read_model_description(path)
+    return extract(path), description.guid, {v.name: v.valueReference for v in description.modelVariables}
+
+
 @pytest.fixture(scope="session")
 def misbehaving(tmp_path_factory):
     """tests/misbehaving/ as an FMU, extracted: (folder, GUID, value references by name)."""
-    from fmpy import extract, read_model_description
-    from fmu_framework.build import build_fmu
-    path = build_fmu("misbehaving.models", "Misbehaving", tmp_path_factory.mktemp("misbehaving"), log=lambda line: None)
-    description = read_model_description(path)
-    return extract(path), description.guid, {v.name: v.valueReference for v in description.modelVariables}
+    return _misbehaving(tmp_path_factory, "2")
+
+
+@pytest.fixture(scope="session")
+def misbehaving3(tmp_path_factory):
+    """tests/misbehaving/ as an FMI 3.0 FMU, extracted: (folder, instantiation token, value references)."""
+    return _misbehaving(tmp_path_factory, "3")
 
 
 @pytest.fixture(scope="session")

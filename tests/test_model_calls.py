@@ -17,11 +17,11 @@ VARIABLE = "GANTRY_CRANE_FMUS_SEPARATE_PROCESS"
 DRIVER = Path(__file__).parent / "misbehaving" / "driver.py"
 
 
-def _drive(misbehaving, separate):
+def _drive(misbehaving, separate, fmi="2"):
     folder, guid, vr = misbehaving
     from misbehaving.models import WAYS
     done = subprocess.run([sys.executable, DRIVER, folder, guid, str(vr["how"]), str(WAYS.index("raise") + 1),
-                           str(vr["y"])], capture_output=True, text=True, env={**os.environ, VARIABLE: separate},
+                           str(vr["y"]), fmi], capture_output=True, text=True, env={**os.environ, VARIABLE: separate},
                           timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout.splitlines()
@@ -58,3 +58,16 @@ def test_in_process_the_models_messages_before_it_raised_are_not_lost(misbehavin
     lines = _drive(misbehaving, "0")
     warned = next(i for i, line in enumerate(lines) if "about to raise at t = 0.01 s" in line)
     assert warned < next(i for i, line in enumerate(lines) if FATAL[0] in line), lines
+
+
+def test_an_fmi3_model_that_raises_ends_its_instance_with_pythonfmu3s_fatal_message(misbehaving3):
+    """The FMI 3.0 layer's own calls: the same steps, then fmi3Fatal (4) with pythonfmu3's first
+    line and the exception's repr, after the model's warning; the host frees it and lives."""
+    lines = _drive(misbehaving3, "0", fmi="3")
+    assert "handed over: True" in lines
+    steps = [line for line in lines if line.startswith(("step ", "y ", "alive"))]
+    assert steps[:5] == ["step 0 ok", "y 0 0.005", "step 1 ok", "y 1 0.01", "step 2 status 4"], lines
+    assert steps[5].startswith("step 3 status ") and steps[-1].startswith("alive "), lines
+    fatal = next(i for i, line in enumerate(lines) if FATAL[0] in line)
+    assert lines[fatal + 1] == FATAL[1], lines
+    assert next(i for i, line in enumerate(lines) if "about to raise at t = 0.01 s" in line) < fatal
