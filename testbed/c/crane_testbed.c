@@ -500,6 +500,10 @@ static void *network(void *unused) {
             break;
         case RECEIVER_COMMAND:
             pthread_mutex_lock(&testbed.lock);
+            if (testbed.stopping) { /* the force is zero for good: no command acts any more */
+                pthread_mutex_unlock(&testbed.lock);
+                break;
+            }
             testbed.last_command = monotonic();
             testbed.armed = 1;
             if (testbed.settings.lockstep)
