@@ -104,6 +104,17 @@ def host3(tmp_path_factory):
     return path
 
 
+def no_ipv6_loopback():
+    """Why ::1 cannot be used here (None when it can): a container may run with IPv6 switched off."""
+    import socket
+    try:
+        with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as probe:
+            probe.bind(("::1", 0))
+    except OSError as error:
+        return f"this machine has no IPv6 loopback address (::1: {error.strerror or error})"
+    return None
+
+
 def c_host_environment(**extra):
     """The C host's environment: nothing preloaded and no Python path of ours; ``extra`` adds
     variables (None removes one)."""

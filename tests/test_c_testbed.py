@@ -19,6 +19,7 @@ from fmu_plant.crane_plant import MAX_SUBSTEPS
 from testbed import keys, protocol
 from testbed.link import Link, LinkError
 from testbed.receiver import DROPS
+from conftest import no_ipv6_loopback
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "testbed-protocol.md"
 TIMEOUT = 2.0  # [s] per attempt of the bridge: generous, for a machine whose cores are all busy
@@ -502,6 +503,7 @@ def test_the_control_thread_writes_zero_force_before_the_program_stops(tmp_path)
     assert int(writes) > 0 and float(last) == 0.0
 
 
+@pytest.mark.skipif(no_ipv6_loopback() is not None, reason=str(no_ipv6_loopback()))
 def test_the_bridge_and_the_c_testbed_speak_ipv6(c_testbed):
     with running(c_testbed, "--clock", "lockstep", "--host", "::1") as testbed:
         assert testbed.address[0] == "::1"

@@ -18,6 +18,7 @@ from testbed import cli, keys, protocol
 from testbed.link import Link, LinkError
 from testbed.receiver import DROPS
 from testbed.emulator import Emulator, Faults, Settings
+from conftest import no_ipv6_loopback
 
 
 @pytest.fixture
@@ -258,6 +259,7 @@ def test_a_peer_given_by_name_is_resolved_as_the_bound_address(start_emulator):
     assert emulator.counters["foreign"] == 1 and emulator.counters["handshakes"] == 1
 
 
+@pytest.mark.skipif(no_ipv6_loopback() is not None, reason=str(no_ipv6_loopback()))
 def test_the_bridge_and_the_emulator_speak_ipv6(start_emulator):
     emulator = start_emulator(host="::1")
     assert emulator.address[0] == "::1"
