@@ -110,8 +110,8 @@ static void drop(Object *object) {
 
 /* The model object handed over on this thread (a new reference), or NULL with no error set. */
 static Object *handedOver(const char *className) {
-    char entry[256];
-    if (!resourcesLine("slavemodule.txt", entry, sizeof(entry))) return NULL;
+    static char entry[256]; /* this FMU's, read at the first instantiation (under the loading lock) */
+    if (!entry[0] && !resourcesLine("slavemodule.txt", entry, sizeof(entry))) return NULL;
     Object *module = py.Import_ImportModule(entry);
     Object *cls = attributeOf(module, className);
     Object *made = attributeOf(cls, "_made");

@@ -24,7 +24,7 @@ typedef void ModelLog(void *environment, int status, const char *category, const
    set_float64); ``stepResult`` says that its do_step answers an Fmi3StepResult (FMI 3.0) rather
    than a truth value; its messages are drained from its ``log_queue``. NULL where it cannot be had
    (then the layer forwards every call to pythonfmu, as before). The Python is up; the GIL is
-   not held. */
+   not held; the caller holds the loading lock. */
 ModelCalls *modelCallsAdopt(const char *className, const char *getter, const char *setter, int stepResult,
                             ModelLog *log, void *environment);
 

@@ -415,7 +415,11 @@ fmi2Status fmi2Reset(fmi2Component c) {
     if (l->api == &inProcess) { /* pythonfmu made a new model object */
         modelCallsRelease(l->calls);
         l->calls = NULL;
-        if (l->state == INSTANTIATED) adopt(l);
+        if (l->state == INSTANTIATED) {
+            lockLoading(); /* as at the instantiation: adopt reads what every instance shares */
+            adopt(l);
+            unlockLoading();
+        }
     }
     return status;
 }

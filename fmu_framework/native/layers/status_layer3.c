@@ -652,7 +652,11 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     if (l->api == &inProcess) { /* pythonfmu3 made a new model object */
         modelCallsRelease(l->calls);
         l->calls = NULL;
-        if (l->state == INSTANTIATED) adopt(l);
+        if (l->state == INSTANTIATED) {
+            lockLoading(); /* as at the instantiation: adopt reads what every instance shares */
+            adopt(l);
+            unlockLoading();
+        }
     }
     return status;
 }
