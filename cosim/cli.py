@@ -52,7 +52,7 @@ def command_run(args):
     try:
         summary = runner.run(system, out, args.algorithm, base_dir, progress=progress if sys.stderr.isatty() else None,
                              real_time=real_time, lenient=args.lenient, warn=warn, save_state=args.save_state,
-                             from_state=args.from_state)
+                             from_state=args.from_state, plot=not args.no_plot)
     except BaseException:
         if watcher is not None:  # the run did not end: nothing will tell the watcher
             watcher.terminate()
@@ -182,6 +182,8 @@ def main(argv=None):
                      help="time between recorded rows [s], a multiple of the step (default: every step)")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--watch", action="store_true", help="follow the run in a window (crane-cosim watch) beside it")
+    run.add_argument("--no-plot", action="store_true",
+                     help="write no plot.png (batch runs: the plot costs more than a 20 s crane run)")
     run.add_argument("--save-state", metavar="T=FILE",
                      help="write every component's FMU state at time T [s] into FILE (docs/importing.md, FMU state)")
     run.add_argument("--from-state", metavar="FILE",

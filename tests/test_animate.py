@@ -30,7 +30,7 @@ def e1_runs(tmp_path_factory):
     for name in ("e1-proposed", "e1-energy"):
         system = scenario.load(name, project_fmus.resolve)
         system.stop_time = 2.0
-        runner.run(system, out / name, base_dir=scenario.SCENARIOS)
+        runner.run(system, out / name, base_dir=scenario.SCENARIOS, plot=False)
     return out / "e1-proposed", out / "e1-energy"
 
 
@@ -103,7 +103,7 @@ def test_two_runs_make_two_labelled_lanes_on_one_time_base(e1_runs, tmp_path):
 
 
 def test_a_swapped_vendor_plant_animates_through_its_metric_roles(vendor_fmu, tmp_path):
-    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", VENDOR / "map.json",
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", VENDOR / "map.json",
                  "--stop-time", "1", "--out", tmp_path / "vendor")
     assert done.returncode == 0, done.stderr
     done = cosim("animate", tmp_path / "vendor", "--fps", "5")

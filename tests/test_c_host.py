@@ -71,7 +71,7 @@ def _rows(done):
 @pytest.fixture(scope="module")
 def master_e1(tmp_path_factory):
     out = tmp_path_factory.mktemp("master")
-    done = cosim("run", "e1-proposed", "--out", out)
+    done = cosim("run", "--no-plot", "e1-proposed", "--out", out)
     assert done.returncode == 0, done.stderr
     return np.genfromtxt(out / "results.csv", delimiter=",", names=True, deletechars="")
 

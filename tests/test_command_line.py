@@ -53,6 +53,18 @@ def test_run_with_overrides_and_jacobi(tmp_path):
     assert "x_f" in done.stdout
 
 
+def test_no_plot_writes_the_same_results_and_no_plot_not_even_an_earlier_runs(tmp_path):
+    out = tmp_path / "run"
+    arguments = ("run", "g1-proposed-xd1", "--out", out, "--stop-time", "2")
+    assert cosim(*arguments).returncode == 0
+    assert (out / "plot.png").is_file()
+    plotted = (out / "results.csv").read_bytes()
+    done = cosim(*arguments, "--no-plot")
+    assert done.returncode == 0, done.stderr
+    assert not (out / "plot.png").exists()  # the earlier run's plot would not show this run
+    assert (out / "results.csv").read_bytes() == plotted and "x_f" in done.stdout
+
+
 def _refused(tmp_path, *args, expect):
     out = tmp_path / "out"
     done = cosim(*args, "--out", out)
@@ -290,7 +302,7 @@ def test_a_disk_that_fills_up_mid_run_keeps_the_rows_written(fmus, monkeypatch, 
         self.file = Full(self.file)
     monkeypatch.setattr(recording.CsvRecorder, "__init__", on_a_small_disk)
     with pytest.raises(runner.RunFailed) as stopped:
-        runner.run(scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY)), tmp_path)
+        runner.run(scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY)), tmp_path, plot=False)
     kept = len(results(tmp_path / "results.csv"))
     assert "e1: the run stopped: [Errno 28] No space left on device" in str(stopped.value)
     assert f"the {kept} rows before it are in {tmp_path / 'results.csv'}" in str(stopped.value)

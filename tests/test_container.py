@@ -59,7 +59,7 @@ def _fmpy_simulate(path, out):
 
 
 def _crane_cosim(name, out, *options):
-    done = cosim("run", name, "--out", out, *options)
+    done = cosim("run", "--no-plot", name, "--out", out, *options)
     assert done.returncode == 0, done.stderr[-3000:]
     return results(out / "results.csv")
 
@@ -284,7 +284,7 @@ def test_the_master_runs_an_e1_container_like_its_own_loop(export, tmp_path):
     """The container is an FMU like any other: crane-cosim runs it as a system of one."""
     system = scenario.from_data("packed", {"components": {"system": {"fmu": str(export("e1-proposed"))}}},
                                 lambda source: source, tmp_path)
-    runner.run(system, tmp_path / "packed")
+    runner.run(system, tmp_path / "packed", plot=False)
     theirs = results(tmp_path / "packed" / "results.csv")
     ours = _crane_cosim("e1-proposed", tmp_path / "ours")
     for column in LOOP:

@@ -16,7 +16,7 @@ from cosim_helpers import cosim
 
 def _e1(tmp_path, fmu, algorithm, *extra):
     out = tmp_path / f"{fmu.stem}-{algorithm}"
-    done = cosim("run", "e1-proposed", "--swap", f"plant={fmu}", "--map", VENDOR / "map.json", "--algorithm", algorithm,
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={fmu}", "--map", VENDOR / "map.json", "--algorithm", algorithm,
                  "--stop-time", "5", "--out", out, *extra)
     assert done.returncode == 0, done.stderr
     return recording.read(out / "results.csv")
@@ -52,7 +52,7 @@ def test_an_array_port_the_system_drives_is_refused_naming_the_feature(vendor3_f
     arrayed = _edited(vendor3_fmu, tmp_path / "arrayed.fmu", lambda xml: _variable(
         xml, '<Float64 name="drive.forces" valueReference="90" causality="input" variability="continuous" '
              'start="0 0 0"><Dimension start="3"/></Float64>'))
-    done = cosim("run", "e1-proposed", "--swap", f"plant={arrayed}", "--map", VENDOR / "map.json",
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={arrayed}", "--map", VENDOR / "map.json",
                  "--set", "plant.drive.forces=1.0", "--out", tmp_path / "out")
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert "plant.drive.forces is an array (1 dimension), which this master does not set" in done.stderr
@@ -62,7 +62,7 @@ def test_an_array_port_the_system_drives_is_refused_naming_the_feature(vendor3_f
 def test_an_fmu_with_clocks_is_refused_before_anything_runs(vendor3_fmu, tmp_path):
     clocked = _edited(vendor3_fmu, tmp_path / "clocked.fmu", lambda xml: _variable(
         xml, '<Clock name="sample" valueReference="91" causality="input" intervalVariability="triggered"/>'))
-    done = cosim("run", "e1-proposed", "--swap", f"plant={clocked}", "--map", VENDOR / "map.json",
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={clocked}", "--map", VENDOR / "map.json",
                  "--out", tmp_path / "out")
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert "it declares clocks (sample), which need event mode" in done.stderr
@@ -75,7 +75,7 @@ def test_an_fmi1_fmu_is_refused_naming_the_versions_the_master_runs(tmp_path):
                          'modelName="old" modelIdentifier="old" guid="{1}" numberOfContinuousStates="0" '
                          'numberOfEventIndicators="0"><ModelVariables/><Implementation><CoSimulation_StandAlone>'
                          '<Capabilities/></CoSimulation_StandAlone></Implementation></fmiModelDescription>')
-    done = cosim("run", "e1-proposed", "--swap", f"plant={fmu}", "--map", VENDOR / "map.json", "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={fmu}", "--map", VENDOR / "map.json", "--out", tmp_path / "out")
     assert done.returncode == 2
     assert "an FMI 1.0 FMU; this master runs FMI 2.0 and 3.0 co-simulation FMUs" in done.stderr
 

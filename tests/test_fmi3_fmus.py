@@ -90,7 +90,7 @@ def test_every_fmi3_fmu_validates_and_declares_what_the_fmi2_twin_does(fmus, fmu
 
 def _e1(tmp_path, label, plant, controller, algorithm):
     out = tmp_path / label
-    done = cosim("run", "e1-proposed", "--swap", f"plant={plant}", "--swap", f"controller={controller}",
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={plant}", "--swap", f"controller={controller}",
                  "--algorithm", algorithm, "--out", out)
     assert done.returncode == 0, done.stderr
     return recording.read(out / "results.csv")
@@ -252,7 +252,7 @@ def test_export_ssp_and_export_fmu_take_fmi_3(fmus3, tmp_path):
         inside = [name for name in archive.namelist() if name.endswith(".fmu")]
         assert inside and all(b'fmiVersion="3.0"' in zipfile.ZipFile(archive.open(name)).read("modelDescription.xml")
                               for name in inside)
-    from_ssp = cosim("run", "--system", ssp, "--out", tmp_path / "from-ssp")
+    from_ssp = cosim("run", "--no-plot", "--system", ssp, "--out", tmp_path / "from-ssp")
     assert from_ssp.returncode == 0, from_ssp.stderr
     packed = tmp_path / "loop3.fmu"
     done = cosim("export-fmu", "e1-proposed", packed, "--fmi", "3")
@@ -262,7 +262,7 @@ def test_export_ssp_and_export_fmu_take_fmi_3(fmus3, tmp_path):
     closed = simulate_fmu(packed, stop_time=20.0, output_interval=0.005, output=["plant.x"])
     ssp_run = recording.read(tmp_path / "from-ssp" / "results.csv")
     assert np.max(np.abs(closed["plant.x"] - ssp_run["plant.x"])) <= 1e-12
-    refused = cosim("run", "--system", ssp, "--fmi", "3", "--out", tmp_path / "no")
+    refused = cosim("run", "--no-plot", "--system", ssp, "--fmi", "3", "--out", tmp_path / "no")
     assert refused.returncode == 2 and "the SSP system" in refused.stderr and "brings its own FMUs" in refused.stderr
 
 
@@ -275,7 +275,7 @@ def test_the_model_exchange_plant_alone_is_refused_by_the_master_naming_who_inte
                 data = re.sub(rb"\s*<CoSimulation [^>]*/>", b"", data)
             out.writestr(name, data)
     assert read_model_description(only).coSimulation is None
-    done = cosim("run", "e1-proposed", "--swap", f"plant={only}", "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={only}", "--out", tmp_path / "out")
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert "a model-exchange FMU only; this master steps co-simulation FMUs. Integrate it in a tool with its own " \
            "solver (fmpy simulate, OpenModelica, Dymola, Simulink)" in done.stderr

@@ -41,7 +41,7 @@ def bindings(archive):
 def test_fmpys_ssp_runner_runs_the_export_like_our_jacobi(tmp_path, name, late):
     archive = tmp_path / f"{name}.ssp"
     assert cosim("export-ssp", name, archive).returncode == 0
-    assert cosim("run", name, "--algorithm", "jacobi", "--out", tmp_path / "ours").returncode == 0
+    assert cosim("run", "--no-plot", name, "--algorithm", "jacobi", "--out", tmp_path / "ours").returncode == 0
     ours = results(tmp_path / "ours" / "results.csv")
     theirs = simulate_ssp(str(archive), stop_time=20.0, step_size=0.005, parameter_set=bindings(archive))
     assert len(theirs) == 4000

@@ -348,11 +348,11 @@ def test_a_c_host_serializes_both_states_and_a_fresh_c_host_continues_bit_for_bi
 def test_a_run_from_a_saved_state_gives_the_rest_of_the_run_byte_for_byte(options, tmp_path):
     from cosim_helpers import cosim
     state = tmp_path / "e1.state"
-    done = cosim("run", "e1-proposed", *options, "--out", tmp_path / "whole", "--save-state", f"10={state}")
+    done = cosim("run", "--no-plot", "e1-proposed", *options, "--out", tmp_path / "whole", "--save-state", f"10={state}")
     assert done.returncode == 0, done.stderr
     document = json.loads(state.read_text())
     assert document["step"] == HALF and sorted(document["states"]) == ["controller", "plant"]
-    done = cosim("run", "e1-proposed", *options, "--out", tmp_path / "rest", "--from-state", state)
+    done = cosim("run", "--no-plot", "e1-proposed", *options, "--out", tmp_path / "rest", "--from-state", state)
     assert done.returncode == 0, done.stderr
     whole = (tmp_path / "whole" / "results.csv").read_text().splitlines()
     rest = (tmp_path / "rest" / "results.csv").read_text().splitlines()
@@ -362,12 +362,12 @@ def test_a_run_from_a_saved_state_gives_the_rest_of_the_run_byte_for_byte(option
 def test_a_state_of_another_system_is_refused_naming_the_differences(tmp_path):
     from cosim_helpers import cosim
     state = tmp_path / "e1.state"
-    assert cosim("run", "e1-proposed", "--out", tmp_path / "a", "--save-state", f"5={state}").returncode == 0
-    done = cosim("run", "e1-proposed", "--out", tmp_path / "b", "--from-state", state, "--set", "controller.k_p=3.0")
+    assert cosim("run", "--no-plot", "e1-proposed", "--out", tmp_path / "a", "--save-state", f"5={state}").returncode == 0
+    done = cosim("run", "--no-plot", "e1-proposed", "--out", tmp_path / "b", "--from-state", state, "--set", "controller.k_p=3.0")
     assert done.returncode == 2, done.stderr
     assert "controller.k_p is 2.8 in the file, 3.0 here" in done.stderr
     assert not (tmp_path / "b").exists()  # refused before anything was written
-    done = cosim("run", "g1-proposed-xd1", "--out", tmp_path / "c", "--from-state", state)
+    done = cosim("run", "--no-plot", "g1-proposed-xd1", "--out", tmp_path / "c", "--from-state", state)
     assert done.returncode == 2 and "the system differ: 'e1-proposed' in the file, 'g1-proposed-xd1' here" in done.stderr
 
 
@@ -380,14 +380,14 @@ def test_a_state_of_another_system_is_refused_naming_the_differences(tmp_path):
 def test_bad_state_options_are_refused_before_anything_runs(tmp_path, option, expected):
     from cosim_helpers import cosim
     (tmp_path / "STATE").write_text('{"format": "something else"}')
-    done = cosim("run", "e1-proposed", "--out", tmp_path / "out", option.replace("STATE", str(tmp_path / "STATE")))
+    done = cosim("run", "--no-plot", "e1-proposed", "--out", tmp_path / "out", option.replace("STATE", str(tmp_path / "STATE")))
     assert done.returncode == 2 and expected in done.stderr, done.stderr
     assert not (tmp_path / "out").exists()
 
 
 def test_the_hil_scenario_cannot_save_the_testbed_and_says_so(tmp_path):
     from cosim_helpers import cosim
-    done = cosim("run", "hil-e1-proposed", "--out", tmp_path / "out", "--save-state", f"1={tmp_path / 'x'}")
+    done = cosim("run", "--no-plot", "hil-e1-proposed", "--out", tmp_path / "out", "--save-state", f"1={tmp_path / 'x'}")
     assert done.returncode == 2, done.stderr
     assert "plant" in done.stderr and 'declares canGetAndSetFMUstate="false"' in done.stderr
 

@@ -54,7 +54,7 @@ def _run(port, folder):
     plant = system.components["plant"].parameters
     plant.update(host=TESTBED_HOST, port=port, timeout=2.0)  # no answer is late on a busy machine
     system.stop_time = 5.0
-    runner.run(system, folder)
+    runner.run(system, folder, plot=False)
     return results(folder / "results.csv")
 
 

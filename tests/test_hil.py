@@ -43,7 +43,7 @@ def test_lockstep_loop_reaches_the_target_from_encoder_positions(emulator, tmp_p
     # 50 ms, so that a busy machine's scheduling (the emulator is a thread of this process) is not
     # counted as one
     system.components["plant"].parameters["timeout"] = 0.5
-    metrics = runner.run(system, tmp_path)
+    metrics = runner.run(system, tmp_path, plot=False)
     # E1 in simulation with measured rates: x_f 0.603 m, theta_max 7.0 deg; here the rates are
     # estimated from 0.1 mm / 0.1 deg encoders
     assert metrics["x_f"] == pytest.approx(0.6, abs=0.01)
@@ -61,7 +61,7 @@ def test_lockstep_loop_reaches_the_target_from_encoder_positions(emulator, tmp_p
 
 def test_ten_percent_lost_answers_are_survived_and_counted(emulator, tmp_path):
     server = emulator(faults=Faults(drop=0.1, seed=7))
-    metrics = runner.run(_system(server.address[1], stop_time=5.0), tmp_path)
+    metrics = runner.run(_system(server.address[1], stop_time=5.0), tmp_path, plot=False)
     run = results(tmp_path / "results.csv")
     lost, dropped = run["plant.lost_answers"][-1], server.counters["dropped_by_fault"]
     assert 60 < dropped < 140  # about 10 % of 1001
@@ -76,7 +76,7 @@ def test_a_silent_testbed_stops_the_run_with_a_clear_error_keeping_the_rows(emul
     system = _system(server.address[1])
     system.components["plant"].parameters["timeout"] = 1.0  # no answer is late on a busy machine, then
     with pytest.raises(RunFailed) as failure:
-        runner.run(system, tmp_path)
+        runner.run(system, tmp_path, plot=False)
     message = str(failure.value)
     assert "stopped at step 299" in message and "did not answer at t = 1.495 s" in message
     assert f"127.0.0.1:{server.address[1]}" in message and "4 attempts of 1 s each" in message
@@ -101,7 +101,7 @@ def test_the_bridge_discards_malformed_and_stale_datagrams(tmp_path):
     thread = threading.Thread(target=server.serve, daemon=True)
     thread.start()
     try:
-        metrics = runner.run(_system(server.address[1], stop_time=2.0), tmp_path)
+        metrics = runner.run(_system(server.address[1], stop_time=2.0), tmp_path, plot=False)
     finally:
         server.stop()
         thread.join(2.0)
@@ -136,11 +136,11 @@ def test_the_c_testbed_runs_e1_as_the_python_emulator(emulator, c_testbed, tmp_p
     server = emulator()
     python_run = _system(server.address[1])
     python_run.components["plant"].parameters["timeout"] = 2.0  # no answer is late on a busy machine
-    runner.run(python_run, tmp_path / "python")
+    runner.run(python_run, tmp_path / "python", plot=False)
     with running(c_testbed, "--clock", "lockstep") as testbed:
         c_run = _system(testbed.address[1])
         c_run.components["plant"].parameters["timeout"] = 2.0
-        runner.run(c_run, tmp_path / "c")
+        runner.run(c_run, tmp_path / "c", plot=False)
     python, c = results(tmp_path / "python" / "results.csv"), results(tmp_path / "c" / "results.csv")
     assert len(python) == len(c) == 4001
     for name in python.dtype.names:
@@ -151,7 +151,7 @@ def test_the_c_testbed_runs_e1_as_the_python_emulator(emulator, c_testbed, tmp_p
 def _keyed_run(port, tmp_path, name, key_file):
     system = _system(port, stop_time=0.5)
     system.components["plant"].parameters.update(key_file=str(key_file), timeout=0.5, retries=1)
-    return runner.run(system, tmp_path / name)
+    return runner.run(system, tmp_path / name, plot=False)
 
 
 def test_a_keyed_link_needs_the_same_key_at_both_ends(emulator, tmp_path, caplog, monkeypatch):
@@ -184,4 +184,4 @@ def test_the_bridge_refuses_a_testbed_off_loopback_without_a_key(tmp_path):
     system.components["plant"].parameters["host"] = "10.255.255.254"
     with pytest.raises(RunFailed, match="the bridge does not talk to 10.255.255.254 without a key: it is not a "
                                         "loopback address"):
-        runner.run(system, tmp_path)
+        runner.run(system, tmp_path, plot=False)

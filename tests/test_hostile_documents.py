@@ -23,7 +23,7 @@ def saved(tmp_path_factory):
     """(the state file of e1-proposed at 1 s, its run's folder, a folder with the plant's FMU)."""
     work = tmp_path_factory.mktemp("hostile")
     state = work / "e1.state"
-    done = cosim("run", "e1-proposed", "--stop-time", "1", "--save-state", f"1.0={state}", "--out", work / "run")
+    done = cosim("run", "--no-plot", "e1-proposed", "--stop-time", "1", "--save-state", f"1.0={state}", "--out", work / "run")
     assert done.returncode == 0, done.stderr
     done = cosim("fmus", "CranePlant", "--out", work / "fmus")
     assert done.returncode == 0, done.stderr
@@ -70,7 +70,7 @@ def test_a_state_file_of_any_shape_is_refused_naming_the_file_and_the_key(saved,
         change(document)
     crafted = tmp_path / "crafted.state"
     crafted.write_text(json.dumps(document))
-    done = cosim("run", "e1-proposed", "--from-state", crafted, "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "e1-proposed", "--from-state", crafted, "--out", tmp_path / "out")
     refused(done, *(f"--from-state {crafted}: {key}" for key in expected))
     assert "\x1b" not in done.stderr and not (tmp_path / "out").exists()
 
@@ -89,7 +89,7 @@ def test_an_fmu_state_of_a_value_of_the_wrong_type_is_refused_by_the_fmu(saved, 
     document["states"]["plant"] = base64.b64encode(body + zlib.crc32(body).to_bytes(4, "little")).decode()
     crafted = tmp_path / "crafted.state"
     crafted.write_text(json.dumps(document))
-    done = cosim("run", "e1-proposed", "--from-state", crafted, "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "e1-proposed", "--from-state", crafted, "--out", tmp_path / "out")
     assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
     assert 'fmi2SetFMUstate: the FMU state gives M (a Real) the value "6.5", which is not a float' in done.stderr
 
@@ -107,7 +107,7 @@ def test_an_ssp_signal_whose_arguments_are_a_text_is_refused(tmp_path):
     with zipfile.ZipFile(crafted, "w") as archive:
         for name, content in members.items():
             archive.writestr(name, content)
-    refused(cosim("run", "--system", crafted, "--out", tmp_path / "out"), "arguments")
+    refused(cosim("run", "--no-plot", "--system", crafted, "--out", tmp_path / "out"), "arguments")
 
 
 REPORT = '''scenarios = ["e1-proposed"]
@@ -227,7 +227,7 @@ def test_a_malformed_map_file_is_one_line_without_a_traceback(saved, tmp_path, c
     _, _, fmus = saved
     path = tmp_path / "map.json"
     path.write_bytes(content)
-    done = cosim("run", "e1-proposed", "--swap", f"plant={fmus / 'CranePlant.fmu'}", "--map", f"plant={path}",
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={fmus / 'CranePlant.fmu'}", "--map", f"plant={path}",
                  "--out", tmp_path / "out")
     refused(done, expected)
     assert "\x1b" not in done.stderr
@@ -238,4 +238,4 @@ def test_a_malformed_map_file_is_one_line_without_a_traceback(saved, tmp_path, c
 def test_a_malformed_set_file_is_one_line_without_a_traceback(tmp_path, content):
     path = tmp_path / "identified.json"
     path.write_bytes(content)
-    refused(cosim("run", "e1-proposed", "--set-file", path, "--out", tmp_path / "out"), f"--set-file {path}")
+    refused(cosim("run", "--no-plot", "e1-proposed", "--set-file", path, "--out", tmp_path / "out"), f"--set-file {path}")

@@ -37,7 +37,7 @@ function = "{function}"
 arguments = {{cmd = "id > {marker}"}}
 targets = ["controller.x_d"]
 ''')
-    stderr = _one_line(cosim("run", path, "--out", tmp_path / "out"))
+    stderr = _one_line(cosim("run", "--no-plot", path, "--out", tmp_path / "out"))
     assert f"function {function!r} is not a signal function a file may call" in stderr
     assert "entry-point group gantry_crane_fmus.signals" in stderr  # how to register one
     assert not marker.exists()
@@ -57,13 +57,13 @@ function = "user_signals:ramp"
 arguments = {rate = 0.2}
 targets = ["controller.x_d"]
 ''')
-    done = cosim("run", path, "--out", tmp_path / "out", env=env)
+    done = cosim("run", "--no-plot", path, "--out", tmp_path / "out", env=env)
     assert done.returncode == 0, done.stderr
     last = (tmp_path / "out" / "results.csv").read_text().splitlines()[-1].split(",")
     header = (tmp_path / "out" / "results.csv").read_text().splitlines()[0].split(",")
     assert float(last[header.index("x_d")]) == pytest.approx(0.2 * 0.5)
     # unregistered, the same module is refused although it is importable
-    _one_line(cosim("run", path, "--out", tmp_path / "out2", env={"PYTHONPATH": str(module.parent)}))
+    _one_line(cosim("run", "--no-plot", path, "--out", tmp_path / "out2", env={"PYTHONPATH": str(module.parent)}))
 
 
 def test_arguments_that_are_not_a_table_are_refused_in_one_line(tmp_path):
@@ -75,7 +75,7 @@ function = "crane.signals:trajectory_44"
 arguments = "xx"
 targets = ["controller.x_d"]
 ''')
-    assert "arguments" in _one_line(cosim("run", path, "--out", tmp_path / "out"))
+    assert "arguments" in _one_line(cosim("run", "--no-plot", path, "--out", tmp_path / "out"))
 
 
 ESCAPES = ("\x1b]0;retitled\x07", "\x1b[2J", "\u009b2J", "\x7f", "\r")
@@ -104,7 +104,7 @@ def test_control_characters_of_a_file_are_shown_as_escapes(tmp_path, where):
                 + '[signals.x_d]\nkind = "constant"\nvalue = 0.6\ntargets = ["controller.x_d"]\n')
     path = tmp_path / "escapes.toml"
     path.write_text(body, encoding="utf-8")
-    done = cosim("run", path, "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", path, "--out", tmp_path / "out")
     assert done.returncode == (0 if where == "description" else 2), done.stderr
     printed = done.stdout + done.stderr
     assert not _raw_controls(printed), repr(printed)
@@ -117,7 +117,7 @@ def test_a_csv_signal_beyond_the_row_limit_is_refused_until_the_user_raises_it(t
     path.write_text('stop_time = 0.1\n' + E1 + '[signals.x_d]\nkind = "csv"\nfile = "x_d.csv"\ncolumn = "x_d"\n'
                     'targets = ["controller.x_d"]\n')
     env = {"CRANE_COSIM_LIMITS": "csv-rows=400"}
-    stderr = _one_line(cosim("run", path, "--out", tmp_path / "out", env=env))
+    stderr = _one_line(cosim("run", "--no-plot", path, "--out", tmp_path / "out", env=env))
     assert "401 rows of one CSV signal or recording exceed the limit csv-rows = 400" in stderr
     assert "crane-cosim --limit csv-rows=N" in stderr
     done = cosim("--limit", "csv-rows=1000", "run", path, "--out", tmp_path / "out", env=env)
@@ -134,6 +134,6 @@ def test_a_malformed_limit_is_refused_by_name(tmp_path, limit, message):
 def test_the_environment_limits_are_checked_too(tmp_path):
     path = tmp_path / "e1.toml"
     path.write_text('stop_time = 0.01\n' + E1 + '[signals.x_d]\nkind = "constant"\nvalue = 0.6\ntargets = ["controller.x_d"]\n')
-    stderr = _one_line(cosim("run", path, "--out", tmp_path / "out", env={"CRANE_COSIM_LIMITS": "csv-rows=x"}))
+    stderr = _one_line(cosim("run", "--no-plot", path, "--out", tmp_path / "out", env={"CRANE_COSIM_LIMITS": "csv-rows=x"}))
     assert "CRANE_COSIM_LIMITS: 'csv-rows=x'" in stderr
     assert os.environ.get("CRANE_COSIM_LIMITS") is None

@@ -58,7 +58,7 @@ def refused(done, *texts):
 
 
 def run(system, *args, cwd=None, env=None):
-    return cosim("run", "--system", system, "--stop-time", "0.05", *args, cwd=cwd, env=env)
+    return cosim("run", "--no-plot", "--system", system, "--stop-time", "0.05", *args, cwd=cwd, env=env)
 
 
 # --- 1: a name from a file is one folder name ------------------------------------------------
@@ -302,7 +302,7 @@ def test_a_system_beyond_the_limits_is_refused(exported, tmp_path, limit, messag
     line = refused(run(system, "--out", tmp_path / "out", env={"CRANE_COSIM_LIMITS": limit}), str(system), message)
     assert "crane-cosim --limit" in line
     if limit == "components=1":  # a scenario's too, named by its file
-        done = cosim("run", scenario_file, "--out", tmp_path / "out", env={"CRANE_COSIM_LIMITS": limit})
+        done = cosim("run", "--no-plot", scenario_file, "--out", tmp_path / "out", env={"CRANE_COSIM_LIMITS": limit})
         refused(done, str(scenario_file), message)
     assert not (tmp_path / "out").exists()
 

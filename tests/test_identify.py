@@ -47,7 +47,7 @@ def _assert_recovered(found, exact=False):
 def simulated(tmp_path_factory):
     """E1 for 10 s with the changed friction: results.csv."""
     out = tmp_path_factory.mktemp("simulated")
-    done = cosim("run", "e1-proposed", *CHANGED, "--stop-time", "10", "--out", out)
+    done = cosim("run", "--no-plot", "e1-proposed", *CHANGED, "--stop-time", "10", "--out", out)
     assert done.returncode == 0, done.stderr
     return out / "results.csv"
 
@@ -62,7 +62,7 @@ def test_a_simulated_run_is_identified_back(simulated, tmp_path):
     assert "| plant.F_r0 | 4.4 | 6 |" in done.stdout
     assert (tmp_path / "fit" / "identify.png").stat().st_size > 10_000
     # the identified plant is one flag away, and is the plant the recording came from
-    again = cosim("run", "e1-proposed", "--set-file", tmp_path / "fit" / "identified.json", "--stop-time", "10",
+    again = cosim("run", "--no-plot", "e1-proposed", "--set-file", tmp_path / "fit" / "identified.json", "--stop-time", "10",
                   "--out", tmp_path / "again")
     assert again.returncode == 0, again.stderr
     rerun, original = recording.read(tmp_path / "again" / "results.csv"), recording.read(simulated)
@@ -75,7 +75,7 @@ def test_a_hil_recording_with_quantised_noisy_encoders_is_identified_back(start_
     system = scenario.load("hil-e1-proposed", project_fmus.resolve)
     system.components["plant"].parameters.update(port=server.address[1], timeout=0.5)
     system.stop_time = 10.0  # the move and ten swings
-    runner.run(system, tmp_path / "hil")
+    runner.run(system, tmp_path / "hil", plot=False)
     done, found = _identify(tmp_path / "hil" / "results.csv", tmp_path / "fit")
     assert done.returncode == 0, done.stderr
     _assert_recovered(found)
@@ -90,7 +90,7 @@ def test_a_hil_recording_with_quantised_noisy_encoders_is_identified_back(start_
 
 def test_the_vendor_plant_through_its_map_file(vendor_fmu, tmp_path):
     out = tmp_path / "vendor"
-    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", VENDOR / "map.json", *CHANGED,
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", VENDOR / "map.json", *CHANGED,
                  "--stop-time", "10", "--out", out)
     assert done.returncode == 0, done.stderr
     done, found = _identify(out / "results.csv", tmp_path / "fit", "--plant", vendor_fmu, "--map", VENDOR / "map.json")
@@ -104,7 +104,7 @@ def test_the_plant_of_a_scenario_and_a_parameter_that_starts_at_zero(tmp_path):
     """The simulation set (M = 4, m = 2.5, l = 1.5, no friction) with 2 N of friction added: with
     --scenario the fit starts from its F_r0 = 0 and holds its masses and length."""
     out = tmp_path / "g1"
-    done = cosim("run", "g1-proposed-xd1", "--set", "plant.F_r0=2", "--stop-time", "5", "--out", out)
+    done = cosim("run", "--no-plot", "g1-proposed-xd1", "--set", "plant.F_r0=2", "--stop-time", "5", "--out", out)
     assert done.returncode == 0, done.stderr
     done = cosim("identify", out / "results.csv", "--scenario", "g1-proposed-xd1", "--params", "plant.F_r0",
                  "--out", tmp_path / "fit")
@@ -225,5 +225,5 @@ def test_a_fit_that_does_not_converge_says_so_and_its_file_is_not_taken(simulate
     assert "the fit did not converge after 3 evaluations of the plant (--max-evaluations); the last values: " \
            "plant.F_r0 = " in done.stderr
     assert found["converged"] is False
-    refused = cosim("run", "e1-proposed", "--set-file", tmp_path / "fit" / "identified.json", "--out", tmp_path / "no")
+    refused = cosim("run", "--no-plot", "e1-proposed", "--set-file", tmp_path / "fit" / "identified.json", "--out", tmp_path / "no")
     assert refused.returncode == 2 and "its fit did not converge" in refused.stderr

@@ -170,7 +170,7 @@ def test_every_command_works_from_the_installed_package(dists, tmp_path):
     assert "e1-proposed" in run("list")
     run("run", "e1-proposed", "--out", "e1")
     editable = tmp_path / "editable"
-    assert cosim("run", "e1-proposed", "--out", editable).returncode == 0
+    assert cosim("run", "--no-plot", "e1-proposed", "--out", editable).returncode == 0
     ours = json.loads((work / "e1" / "metrics.json").read_text())
     theirs = json.loads((editable / "metrics.json").read_text())
     assert {k: v for k, v in ours.items() if k != "settings"} == {k: v for k, v in theirs.items() if k != "settings"}

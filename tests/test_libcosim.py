@@ -18,7 +18,7 @@ COLUMNS = ("plant.x", "plant.x_dot", "plant.theta", "plant.theta_dot", "controll
 def test_libcosim_runs_the_exported_ssp_like_our_jacobi(tmp_path, name, signal):
     archive = tmp_path / f"{name}.ssp"
     assert cosim("export-ssp", name, archive).returncode == 0
-    assert cosim("run", name, "--algorithm", "jacobi", "--out", tmp_path / "ours").returncode == 0
+    assert cosim("run", "--no-plot", name, "--algorithm", "jacobi", "--out", tmp_path / "ours").returncode == 0
     done = subprocess.run([sys.executable, Path(__file__).parent / "libcosim_run.py", archive, "20", *COLUMNS,
                            *signal], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -24,7 +24,7 @@ def _plain_loop(delay):
 @pytest.mark.parametrize("algorithm, delay", [("gauss-seidel", 0), ("jacobi", 1)])
 def test_master_equals_the_plain_loop(fmus, tmp_path, algorithm, delay):
     system = scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY))
-    runner.run(system, tmp_path / "run", algorithm)
+    runner.run(system, tmp_path / "run", algorithm, plot=False)
     recorded = results(tmp_path / "run" / "results.csv")
     states, forces = _plain_loop(delay)
     simulated = np.column_stack([recorded[f"plant.{n}"] for n in ("x", "x_dot", "theta", "theta_dot")])
@@ -37,7 +37,7 @@ def test_master_equals_the_plain_loop(fmus, tmp_path, algorithm, delay):
 def test_time_is_an_integer_step_count(fmus, tmp_path):
     system = scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY))
     system.stop_time = 2.0
-    runner.run(system, tmp_path / "run")
+    runner.run(system, tmp_path / "run", plot=False)
     time = results(tmp_path / "run" / "results.csv")["time"]
     assert list(time) == [k * H for k in range(401)]  # k h exactly, never a running sum
 
@@ -46,8 +46,8 @@ def test_jacobi_lags_gauss_seidel_by_one_step(fmus, tmp_path):
     """The first force differs only where the delay shows: Jacobi's F_a at t_1 is GS's F_a at t_0."""
     system = scenario.load(write_scenario(tmp_path / "e1.toml", fmus, E1_BODY))
     system.stop_time = 0.05
-    runner.run(system, tmp_path / "gs", "gauss-seidel")
-    runner.run(system, tmp_path / "jacobi", "jacobi")
+    runner.run(system, tmp_path / "gs", "gauss-seidel", plot=False)
+    runner.run(system, tmp_path / "jacobi", "jacobi", plot=False)
     gs, jacobi = results(tmp_path / "gs" / "results.csv"), results(tmp_path / "jacobi" / "results.csv")
     assert jacobi["controller.F_a"][1] == gs["controller.F_a"][0]
     assert jacobi["controller.F_a"][2] != gs["controller.F_a"][2]

@@ -51,7 +51,7 @@ def test_the_simulated_table_1_rows_are_those_the_scenarios_give(tmp_path):
         if source == "paper (hardware)":
             assert [float(c) for c in cells] == [paper[name][k] for k in keys], name
             continue
-        measured = runner.run(scenario.load(name, project_fmus.resolve), tmp_path / name, base_dir=scenario.SCENARIOS)
+        measured = runner.run(scenario.load(name, project_fmus.resolve), tmp_path / name, base_dir=scenario.SCENARIOS, plot=False)
         shown = [f"{measured['x_f']:.4f}"] + [f"{measured[k]:.2f}" for k in keys[1:]]
         assert cells == shown, name
 

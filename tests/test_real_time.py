@@ -65,7 +65,7 @@ def _simulated(stop_time=0.5):
 
 
 def _run(tmp_path, clock, **settings):
-    return runner.run(_simulated(), tmp_path, real_time=RealTime(clock=clock, sleep=clock.sleep, **settings))
+    return runner.run(_simulated(), tmp_path, real_time=RealTime(clock=clock, sleep=clock.sleep, **settings), plot=False)
 
 
 def test_each_point_waits_for_its_deadline(tmp_path):
@@ -128,7 +128,7 @@ def test_the_loop_runs_with_the_measures_asked_for_and_the_process_is_restored(t
     clock = Clock(during=lambda: seen.append((gc.isenabled(), os.sched_getscheduler(0), os.sched_getaffinity(0),
                                               _vm_locked())))
     runner.run(_simulated(0.05), tmp_path, real_time=RealTime(priority=True, cpu=core, lock_memory=True, clock=clock,
-                                                              sleep=clock.sleep))
+                                                              sleep=clock.sleep), plot=False)
     collector, scheduler, cores, locked = seen[0]
     assert not collector and cores == {core}
     refused = []
@@ -149,7 +149,7 @@ def test_a_refused_measure_is_a_warning_and_the_run_goes_on(tmp_path, monkeypatc
     monkeypatch.setattr(realtime, "_mlockall", lambda: "Cannot allocate memory")
     clock = Clock()
     figures = runner.run(_simulated(0.05), tmp_path, real_time=RealTime(priority=True, lock_memory=True, clock=clock,
-                                                                        sleep=clock.sleep))["real_time"]
+                                                                        sleep=clock.sleep), plot=False)["real_time"]
     assert figures["overruns"] == 0
     err = capsys.readouterr().err
     assert "--priority: the real-time scheduling class SCHED_FIFO was refused (Operation not permitted)" in err
@@ -158,11 +158,11 @@ def test_a_refused_measure_is_a_warning_and_the_run_goes_on(tmp_path, monkeypatc
 
 def test_bad_real_time_options_are_refused():
     with pytest.raises(ConfigurationError, match=r"--cpu 4096: this process may run on cores"):
-        runner.run(_simulated(), "unused", real_time=RealTime(cpu=4096))
-    done = cosim("run", "e1-proposed", "--priority", "--cpu", "0")
+        runner.run(_simulated(), "unused", real_time=RealTime(cpu=4096), plot=False)
+    done = cosim("run", "--no-plot", "e1-proposed", "--priority", "--cpu", "0")
     assert done.returncode == 2 and "--priority, --cpu: only with --real-time" in done.stderr
     with pytest.raises(ConfigurationError, match="on_overrun 'stop' is not one of warn, abort"):
-        runner.run(_simulated(), "unused", real_time=RealTime(on_overrun="stop"))
+        runner.run(_simulated(), "unused", real_time=RealTime(on_overrun="stop"), plot=False)
 
 
 def test_the_pacer_never_sleeps_a_negative_time():
@@ -207,7 +207,7 @@ def _hil(port, stop_time):
 def test_a_real_time_run_takes_at_least_its_simulated_time(testbed, tmp_path):
     process, port = testbed()
     started = time.monotonic()
-    metrics = runner.run(_hil(port, 1.0), tmp_path, real_time=True)
+    metrics = runner.run(_hil(port, 1.0), tmp_path, real_time=True, plot=False)
     assert time.monotonic() - started >= 1.0
     assert len(results(tmp_path / "results.csv")["lateness"]) == 201
     assert json.loads((tmp_path / "metrics.json").read_text())["real_time"] == metrics["real_time"]
@@ -241,7 +241,7 @@ def test_the_emulator_killed_mid_run_stops_the_run_keeping_its_rows(testbed, tmp
         process.kill()
     threading.Thread(target=kill_after_100_rows, daemon=True).start()
     with pytest.raises(RunFailed) as failure:
-        runner.run(_hil(port, 600.0), tmp_path, real_time=True)
+        runner.run(_hil(port, 600.0), tmp_path, real_time=True, plot=False)
     message = str(failure.value)
     assert f"127.0.0.1:{port} did not answer" in message and "4 attempts of 1 s each" in message
     stopped_at = int(re.search(r"stopped at step (\d+)", message).group(1))

@@ -99,11 +99,11 @@ def test_e1_through_five_percent_loss_duplicates_and_reordering_equals_the_undis
     that comes after a newer one is stale: E1 through the impaired link is the undisturbed run,
     to the bit."""
     direct = start_emulator()
-    runner.run(_hil(direct.address[1], timeout=2.0), tmp_path / "direct")
+    runner.run(_hil(direct.address[1], timeout=2.0), tmp_path / "direct", plot=False)
     server = start_emulator()
     link = start_relay(server.address, Impairment(loss=0.05, duplicate=0.02, reorder=0.02, hold=0.02, jitter=0.001,
                                             seed=11))
-    runner.run(_hil(link.address[1]), tmp_path / "impaired")
+    runner.run(_hil(link.address[1]), tmp_path / "impaired", plot=False)
     undisturbed, impaired = results(tmp_path / "direct" / "results.csv"), results(tmp_path / "impaired" / "results.csv")
     assert len(impaired) == len(undisturbed) == 1001
     for name in ("plant.x", "plant.theta", "plant.x_dot", "controller.F_a"):

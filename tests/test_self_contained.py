@@ -82,7 +82,7 @@ def closed_loop(tmp_path_factory):
 def master_rows(tmp_path_factory):
     """crane-cosim run e1-proposed: time, the plant's four states and the controller's F_a."""
     out = tmp_path_factory.mktemp("master-e1")
-    done = cosim("run", "e1-proposed", "--out", out)
+    done = cosim("run", "--no-plot", "e1-proposed", "--out", out)
     assert done.returncode == 0, done.stderr
     table = np.genfromtxt(out / "results.csv", delimiter=",", names=True, deletechars="")
     return np.column_stack([table["time"], *(table[f"plant.{n}"] for n in STATES), table["controller.F_a"]])

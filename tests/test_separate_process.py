@@ -55,9 +55,9 @@ def _running(pids):
 @pytest.mark.parametrize("name", ["e1-proposed", "g2-proposed"])
 def test_the_master_with_both_fmus_in_worker_processes_writes_the_same_results(name, tmp_path):
     apart, together = tmp_path / "apart", tmp_path / "together"
-    done = cosim("run", name, "--out", apart, env={VARIABLE: "1"})
+    done = cosim("run", "--no-plot", name, "--out", apart, env={VARIABLE: "1"})
     assert done.returncode == 0, done.stderr
-    done = cosim("run", name, "--out", together, env={VARIABLE: "0"})
+    done = cosim("run", "--no-plot", name, "--out", together, env={VARIABLE: "0"})
     assert done.returncode == 0, done.stderr
     assert (apart / "results.csv").read_bytes() == (together / "results.csv").read_bytes()
 

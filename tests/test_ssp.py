@@ -48,8 +48,8 @@ def test_every_connection_is_explicit_and_fmpy_reads_it(exported):
 
 def test_the_ssp_runs_to_the_scenario_results(exported, tmp_path):
     scenario_file, archive = exported
-    assert cosim("run", scenario_file, "--out", tmp_path / "a", "--stop-time", "2").returncode == 0
-    done = cosim("run", "--system", archive, "--out", tmp_path / "b")
+    assert cosim("run", "--no-plot", scenario_file, "--out", tmp_path / "a", "--stop-time", "2").returncode == 0
+    done = cosim("run", "--no-plot", "--system", archive, "--out", tmp_path / "b")
     assert done.returncode == 0, done.stderr
     a, b = results(tmp_path / "a" / "results.csv"), results(tmp_path / "b" / "results.csv")
     assert a.dtype.names == b.dtype.names

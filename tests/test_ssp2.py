@@ -73,7 +73,7 @@ def ssd(path, elements, connections, stop_time=0.5, step=0.005, system_extra="")
 
 def run(path, tmp_path, algorithm="gauss-seidel"):
     out = tmp_path / f"out-{algorithm}"
-    runner.run(ssp.read(path), out, algorithm, base_dir=path.parent)
+    runner.run(ssp.read(path), out, algorithm, base_dir=path.parent, plot=False)
     return recording.read(out / "results.csv")
 
 
@@ -248,7 +248,7 @@ def test_a_variable_of_a_type_the_master_does_not_exchange_is_refused_when_conne
     path = ssd(tmp_path / "f32.ssd", component("a", all_types3_fmu, connectors=(("f32_out", "output", "Float32"),)) +
                component("b", all_types3_fmu, connectors=(("real_in", "input", "Float64"),)),
                connection("a.f32_out", "b.real_in"))
-    done = cosim("run", "--system", path, "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "--system", path, "--out", tmp_path / "out")
     assert done.returncode == 2 and "a.f32_out is of type Float32, which this master does not exchange" in done.stderr
     assert not (tmp_path / "out").exists()
 
@@ -291,7 +291,7 @@ def test_what_the_master_cannot_run_is_refused_naming_file_line_and_element(tmp_
     text = path.read_text()
     assert change[0] in text
     path.write_text(text.replace(change[0], change[1], 1))
-    done = cosim("run", "--system", path, "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "--system", path, "--out", tmp_path / "out")
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
     assert not (tmp_path / "out").exists()
     lines = [line for line in done.stderr.splitlines() if message in line]
@@ -304,7 +304,7 @@ def test_a_component_without_source_is_refused_as_an_architecture_placeholder(tm
     with pytest.raises(ConfigurationError, match="line 4, ssd:Component: has no source: SSP 2.0 lets a component "
                                                  "without an implementation stand for part of an architecture"):
         ssp.read(path)
-    done = cosim("run", "--system", path, "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "--system", path, "--out", tmp_path / "out")
     assert done.returncode == 2 and "Traceback" not in done.stderr and not (tmp_path / "out").exists()
 
 
@@ -365,8 +365,8 @@ def test_every_simulated_scenario_written_as_ssp2_runs_to_the_scenarios_results(
         written = ssp.write(Master(system, base_dir=scenario.SCENARIOS), tmp_path / f"{name}.ssp", "2.0",
                             project_fmus.signal_block)
         back = ssp.read(written)
-        runner.run(system, tmp_path / name / "scenario", base_dir=scenario.SCENARIOS)
-        runner.run(back, tmp_path / name / "ssp", base_dir=written.parent)
+        runner.run(system, tmp_path / name / "scenario", base_dir=scenario.SCENARIOS, plot=False)
+        runner.run(back, tmp_path / name / "ssp", base_dir=written.parent, plot=False)
         a = recording.read(tmp_path / name / "scenario" / "results.csv")
         b = recording.read(tmp_path / name / "ssp" / "results.csv")
         assert list(a) == list(b), name

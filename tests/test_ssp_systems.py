@@ -53,7 +53,7 @@ def ssd(path, elements, connections, stop_time=0.5, extra="", system_extra=""):
 
 def run(path, tmp_path, algorithm="gauss-seidel"):
     out = tmp_path / f"out-{algorithm}"
-    runner.run(ssp.read(path), out, algorithm, base_dir=path.parent)
+    runner.run(ssp.read(path), out, algorithm, base_dir=path.parent, plot=False)
     return recording.read(out / "results.csv")
 
 
@@ -155,7 +155,7 @@ def test_a_parameter_file_with_a_mapping_in_an_archive_and_the_precedence_of_lev
     results = run(archive, tmp_path)
     assert results["a.real_out"][0] == (10 * 0.125 + 1) * 4.0 and results["b.real_out"][0] == 2.0
     assert results["a.integer_out"][0] == 70
-    done = cosim("run", "--system", archive, "--out", tmp_path / "cli")
+    done = cosim("run", "--no-plot", "--system", archive, "--out", tmp_path / "cli")
     assert done.returncode == 0 and "warning: " in done.stderr and "matches no variable" in done.stderr
 
 
@@ -236,7 +236,7 @@ def test_an_fmu_without_a_binary_for_this_platform_is_refused_before_anything_ru
     windows = _rebuilt(all_types_fmu, tmp_path / "win.fmu",
                        {"binaries/linux64/AllTypes.so": "binaries/win64/AllTypes.dll"})
     path = ssd(tmp_path / "win.ssd", component("a", windows), "")
-    done = cosim("run", "--system", path, "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "--system", path, "--out", tmp_path / "out")
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert "has binaries for win64 only, none for linux64 (binaries/linux64/AllTypes.so)" in done.stderr
     assert not (tmp_path / "out").exists()
@@ -247,11 +247,11 @@ def test_a_model_description_fmpy_rejects_runs_with_lenient_and_a_warning(tmp_pa
         'name="choice_in" valueReference="3" causality="input" variability="discrete"',
         'name="choice_in" valueReference="3" causality="input" variability="continuous"'))
     path = ssd(tmp_path / "broken.ssd", component("a", broken), "")
-    refused = cosim("run", "--system", path, "--out", tmp_path / "strict")
+    refused = cosim("run", "--no-plot", "--system", path, "--out", tmp_path / "strict")
     assert refused.returncode == 2
     assert 'is of type Enumeration and must have variability != "continuous"' in refused.stderr
     assert "--lenient loads it without fmpy's validation" in refused.stderr
-    done = cosim("run", "--system", path, "--lenient", "--out", tmp_path / "lenient")
+    done = cosim("run", "--no-plot", "--system", path, "--lenient", "--out", tmp_path / "lenient")
     assert done.returncode == 0, done.stderr
     assert "warning: component 'a'" in done.stderr and "loaded without validation (--lenient)" in done.stderr
 

@@ -37,7 +37,7 @@ def test_a_record_equals_a_single_run_of_the_same_settings(pool, tmp_path):
     system = scenario.load(SCENARIO, project_fmus.resolve)
     system.set("controller.k_p=2.0")
     system.stop_time = STOP
-    direct = runner.run(system, tmp_path / "direct")
+    direct = runner.run(system, tmp_path / "direct", plot=False)
     assert record["status"] == "ok"
     assert record["settling_time"] is direct["settling_time"] is None  # 2 s is too short to settle
     for name, value in direct.items():

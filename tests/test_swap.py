@@ -19,8 +19,8 @@ def _map(tmp_path, change):
 
 
 def test_the_vendor_plant_closes_the_e1_loop_like_ours(vendor_fmu, tmp_path):
-    ours = cosim("run", "e1-proposed", "--out", tmp_path / "ours")
-    theirs = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", HERE / "map.json",
+    ours = cosim("run", "--no-plot", "e1-proposed", "--out", tmp_path / "ours")
+    theirs = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", HERE / "map.json",
                    "--out", tmp_path / "theirs")
     assert ours.returncode == 0 and theirs.returncode == 0, theirs.stderr
     a, b = results(tmp_path / "ours" / "results.csv"), results(tmp_path / "theirs" / "results.csv")
@@ -36,7 +36,7 @@ def test_one_message_lists_every_interface_problem(vendor_fmu, tmp_path):
         del data["ports"]["x"]                      # x is not found under our name
         data["ports"]["theta"] = "load.angel"       # a name the FMU lacks
         del data["parameters"]["k_r"]               # neither translated nor ignored
-    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, damage),
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, damage),
                  "--out", tmp_path / "out")
     assert done.returncode == 2
     message = done.stderr
@@ -50,7 +50,7 @@ def test_ignore_drops_a_parameter_the_vendor_lacks(vendor_fmu, tmp_path):
     def ignore_k_r(data):
         del data["parameters"]["k_r"]
         data["ignore"] = ["k_r"]
-    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, ignore_k_r),
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, ignore_k_r),
                  "--stop-time", "1", "--out", tmp_path / "out")
     assert done.returncode == 0, done.stderr
 
@@ -59,7 +59,7 @@ def test_an_incompatible_unit_is_refused(vendor_fmu, tmp_path):
     def wrong(data):
         data["ports"]["theta"] = "trolley.velocity"
         data["ports"]["x_dot"] = "load.angle"
-    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, wrong),
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", _map(tmp_path, wrong),
                  "--out", tmp_path / "out")
     assert done.returncode == 2
     assert "plant.theta -> controller.theta: unit 'm/s' to 'rad' breaks SSP 1.0's rule 'convertible units'" in done.stderr
@@ -74,7 +74,7 @@ def test_an_incompatible_unit_is_refused(vendor_fmu, tmp_path):
 def test_a_malformed_map_file(vendor_fmu, tmp_path, content, message):
     path = tmp_path / "bad.json"
     path.write_text(content)
-    done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", path, "--out", tmp_path / "out")
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", path, "--out", tmp_path / "out")
     assert done.returncode == 2 and message in done.stderr
 
 
@@ -89,8 +89,8 @@ def test_export_ssp_with_the_vendor_plant_converts_by_declared_units(vendor_fmu,
     assert 'startConnector="trolley.position"' in text and 'name="trolleyMass"' in text
     assert '<ssc:Unit name="mm">' in text and 'factor="0.001"' in text
     assert 'name="friction.quadraticDrag"><ssv:Real value="0.5"' in text.replace("\n", "").replace("  ", "")
-    assert cosim("run", "--system", archive, "--out", tmp_path / "ssp", "--stop-time", "2").returncode == 0
-    assert cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", HERE / "map.json",
+    assert cosim("run", "--no-plot", "--system", archive, "--out", tmp_path / "ssp", "--stop-time", "2").returncode == 0
+    assert cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", HERE / "map.json",
                  "--stop-time", "2", "--out", tmp_path / "swapped").returncode == 0
     a, b = results(tmp_path / "ssp" / "results.csv"), results(tmp_path / "swapped" / "results.csv")
     # recorded in SI under the vendor's names: its mm and deg were converted on reading
@@ -106,13 +106,13 @@ def test_the_controller_can_be_swapped_too(fmus, tmp_path):
     baseline lacks are ignored by the map, the rest keep their names."""
     mapping = tmp_path / "map.json"
     mapping.write_text(json.dumps({"ignore": ["alpha", "kappa", "M"], "parameters": {}}))
-    done = cosim("run", "e1-proposed", "--swap", f"controller={fmus['EnergyController']}", "--map", mapping,
+    done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"controller={fmus['EnergyController']}", "--map", mapping,
                  "--set", "controller.k_p=60", "--out", tmp_path / "out")
     assert done.returncode == 0, done.stderr
-    ours = cosim("run", "e1-energy", "--out", tmp_path / "energy")
+    ours = cosim("run", "--no-plot", "e1-energy", "--out", tmp_path / "energy")
     assert ours.returncode == 0
     a, b = results(tmp_path / "out" / "results.csv"), results(tmp_path / "energy" / "results.csv")
     # e1-energy's other gains are the baseline FMU's defaults, so the two runs are the same loop
     assert np.max(np.abs(a["plant.x"] - b["plant.x"])) < 1e-12
-    without_map = cosim("run", "e1-proposed", "--swap", f"controller={fmus['EnergyController']}", "--out", tmp_path / "x")
+    without_map = cosim("run", "--no-plot", "e1-proposed", "--swap", f"controller={fmus['EnergyController']}", "--out", tmp_path / "x")
     assert without_map.returncode == 2 and "controller.kappa" in without_map.stderr and "controller.alpha" in without_map.stderr

@@ -115,7 +115,7 @@ targets = ["a.choice_in"]
 
 def _run(tmp_path, fmu, algorithm="gauss-seidel", **options):
     path = _system(tmp_path, fmu, **options)
-    summary = runner.run(scenario.load(path), tmp_path / "out", algorithm, base_dir=tmp_path)
+    summary = runner.run(scenario.load(path), tmp_path / "out", algorithm, base_dir=tmp_path, plot=False)
     return recording.read(tmp_path / "out" / "results.csv"), summary
 
 
@@ -209,7 +209,7 @@ def test_an_fmu_that_ends_the_simulation_ends_the_run_normally(tmp_path, all_typ
 
 def test_the_command_line_says_who_ended_the_run_and_exits_0(tmp_path, all_types_fmu):
     path = _system(tmp_path, all_types_fmu, a_extra=", stop_at = 1.0025")
-    done = cosim("run", path, "--out", tmp_path / "out", env=HERE_IMPORTABLE)
+    done = cosim("run", "--no-plot", path, "--out", tmp_path / "out", env=HERE_IMPORTABLE)
     assert done.returncode == 0, done.stderr
     assert "a ended the simulation at t = 1.0025 s (fmi2Terminated)" in done.stdout
 
@@ -230,7 +230,7 @@ def test_a_connection_between_two_types_names_the_rule(tmp_path, all_types_fmu):
     (tmp_path / "types.toml").write_text(system)
     with pytest.raises(ConfigurationError, match=r"a.boolean_out -> b.real_in: Boolean to Real breaks SSP 1.0's rule "
                                                  r"'same type'"):
-        runner.run(scenario.load(tmp_path / "types.toml"), tmp_path / "out", base_dir=tmp_path)
+        runner.run(scenario.load(tmp_path / "types.toml"), tmp_path / "out", base_dir=tmp_path, plot=False)
 
 
 def test_enumerations_of_other_items_name_the_rule(tmp_path, all_types_fmu):
@@ -247,7 +247,7 @@ def test_enumerations_of_other_items_name_the_rule(tmp_path, all_types_fmu):
     with pytest.raises(ConfigurationError, match=r"a.choice_out -> b.choice_in: enumeration Choice to Choice breaks SSP "
                                                  r"1.0's rule 'same enumeration': their items differ \(one, two, three "
                                                  r"against one, two, four\)"):
-        runner.run(scenario.load(tmp_path / "types.toml"), tmp_path / "out", base_dir=tmp_path)
+        runner.run(scenario.load(tmp_path / "types.toml"), tmp_path / "out", base_dir=tmp_path, plot=False)
 
 
 @pytest.mark.parametrize("change, problem", [
@@ -272,7 +272,7 @@ def test_values_of_the_wrong_type_are_refused_before_the_run(tmp_path, all_types
     assert change[0] in text
     path.write_text(text.replace(change[0], change[1]))
     with pytest.raises(ConfigurationError) as refused:
-        runner.run(scenario.load(path), tmp_path / "out", base_dir=tmp_path)
+        runner.run(scenario.load(path), tmp_path / "out", base_dir=tmp_path, plot=False)
     assert problem in str(refused.value), str(refused.value)
 
 
@@ -282,7 +282,7 @@ def test_a_metric_role_on_an_integer_column_is_refused(tmp_path, all_types_fmu):
     path.write_text(path.read_text() + roles + "\n")
     with pytest.raises(ConfigurationError, match="metrics.position = 'a.integer_out' is a column of type Integer; "
                                                  "the metrics read Real columns only"):
-        runner.run(scenario.load(path), tmp_path / "out", base_dir=tmp_path)
+        runner.run(scenario.load(path), tmp_path / "out", base_dir=tmp_path, plot=False)
 
 
 def test_a_vendor_plant_with_an_enable_input_and_a_fault_output(tmp_path, vendor_fmu):
@@ -291,7 +291,7 @@ def test_a_vendor_plant_with_an_enable_input_and_a_fault_output(tmp_path, vendor
     runs = {}
     for enable in ("true", "false"):
         out = tmp_path / enable
-        done = cosim("run", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", VENDOR / "map.json",
+        done = cosim("run", "--no-plot", "e1-proposed", "--swap", f"plant={vendor_fmu}", "--map", VENDOR / "map.json",
                      "--set", f"plant.drive.enable={enable}", "--stop-time", "2", "--out", out)
         assert done.returncode == 0, done.stderr
         runs[enable] = recording.read(out / "results.csv")

@@ -44,7 +44,7 @@ def recorded(tmp_path_factory):
     out = tmp_path_factory.mktemp("recorded")
     system = scenario.load("e1-proposed", project_fmus.resolve)
     system.stop_time = 4.0
-    runner.run(system, out, base_dir=scenario.SCENARIOS)
+    runner.run(system, out, base_dir=scenario.SCENARIOS, plot=False)
     return out
 
 

@@ -72,9 +72,10 @@ def _state_options(master, save_state, from_state):
 
 
 def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, command=None, real_time=False,
-        lenient=False, warn=None, save_state=None, from_state=None):
+        lenient=False, warn=None, save_state=None, from_state=None, plot=True):
     """Run ``system`` and write its results into ``out_dir``; returns the metrics (or None when the
-    system declares no metric roles).
+    system declares no metric roles). ``plot``: draw plot.png too (matplotlib: about 1 s of CPU,
+    more than a 20 s crane run itself).
 
     ``save_state`` ("T=FILE") writes every component's FMU state at time T [s] into FILE;
     ``from_state`` (a FILE so written, for the same system) starts the run there, and the rows and
@@ -125,5 +126,6 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
         # an FMU ended the simulation (fmi2Terminated): a normal end, at its time
         summary = {**(summary or {}), "ended": {"component": master.ended[0], "time": master.ended[1]}}
     (out_dir / "metrics.json").write_text(json.dumps({**(summary or {}), "settings": settings}, indent=2) + "\n")
-    plots.run_plot(results, roles, system, out_dir / "plot.png", master.column_types())
+    if plot:
+        plots.run_plot(results, roles, system, out_dir / "plot.png", master.column_types())
     return summary
