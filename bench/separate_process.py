@@ -34,7 +34,8 @@ import build_fmus  # noqa: E402
 from cosim import scenario  # noqa: E402
 from cosim.engine.master import Master  # noqa: E402
 from cosim.paper import project_fmus  # noqa: E402
-from test_fmu_state import HALF, Unit, run  # noqa: E402
+from fmi_instance import Unit  # noqa: E402
+from test_fmu_state import HALF, run  # noqa: E402
 
 VARIABLE = "GANTRY_CRANE_FMUS_SEPARATE_PROCESS"
 WAYS = (("in the host's process", "0"), ("each in a worker process", "1"))

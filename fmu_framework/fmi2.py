@@ -41,8 +41,8 @@ class Fmi2Slave(fmi2slave.Fmi2Slave):
     def log_status(self, message, status):
         self.log(message, status=Fmi2Status[status])
 
-    def do_step(self, current_time, step_size):
-        return self.advance(current_time, step_size)
+    #: pythonfmu's step is the model's own (False for a step that cannot be computed): no call between
+    do_step = model.Model.advance
 
     def get_real(self, vrs):
         return self._read(vrs, "Real", float)

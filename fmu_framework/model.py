@@ -237,15 +237,17 @@ class Model:
     # once per list of references and the answer kept as a plan: for a get, a getter of the
     # attributes; for a set, the attribute names and each value's bounds. A call with a plan only
     # converts and compares its values; a refused value takes the checked path, which logs it.
-    # Enumerations and Strings, whose checks are not a range, always take the checked path.
+    # Enumerations and Strings, whose checks are not a range, always take the checked path. The
+    # status layer carries out the plans of Reals itself, without calling into these methods
+    # (``native_plan``): the same attributes read and written, the same comparisons.
     def _read(self, references, fmi_type, convert):
         if self._stale:
             self.compute_outputs()
             self._stale = False
-        getter = self._plans.get((fmi_type, *references))
-        if getter is None:
+        plan = self._plans.get((fmi_type, *references))
+        if plan is None:
             return self._read_checked(references, fmi_type, convert)
-        return list(map(convert, getter(self)))
+        return list(map(convert, plan[0](self)))
 
     def _read_checked(self, references, fmi_type, convert):
         values, plan = [], []
@@ -265,7 +267,8 @@ class Model:
         if plan:
             # attrgetter of one name gives the value itself, of several a tuple
             single = operator.attrgetter(*plan)
-            self._plans[(fmi_type, *references)] = single if len(plan) > 1 else lambda model: (single(model),)
+            getter = single if len(plan) > 1 else lambda model: (single(model),)
+            self._plans[(fmi_type, *references)] = (getter, tuple(plan))
         return values
 
     def _write(self, references, values, fmi_type, convert):
@@ -303,6 +306,24 @@ class Model:
             self._stale = True
         if plan:
             self._plans[(fmi_type, self.mode, *references)] = ([v.name for v in plan], *zip(*map(_bounds, plan)))
+
+    def native_plan(self, access, references):
+        """The plan of a get (``access`` "get") or a set ("set") of Reals (Float64s) with
+        ``references`` in the current mode, once this instance has made one, for the status layer
+        to carry out itself (native/layers/model_calls.c): a get's attribute names; a set's (mode,
+        names, lows, highs), its bounds floats. None where the call has no plan (it takes the
+        checked path every time) or a bound is an integer that a float does not hold exactly."""
+        fmi_type = self.FMI_TYPES["Real"]
+        if access == "get":
+            plan = self._plans.get((fmi_type, *references))
+            return None if plan is None else plan[1]
+        plan = self._plans.get((fmi_type, self.mode, *references))
+        if plan is None:
+            return None
+        names, lows, highs = plan
+        if not all(type(bound) is float or abs(bound) <= 2**53 for bound in (*lows, *highs)):
+            return None
+        return self.mode, tuple(names), tuple(map(float, lows)), tuple(map(float, highs))
 
     def _settable(self, reference, fmi_type):
         variable = self._variable(reference, fmi_type)

@@ -1,13 +1,17 @@
-"""A co-simulation FMU instance for tests: fmpy's FMU2Slave with its log captured and the
-status of each call returned instead of raised."""
+"""Co-simulation FMU instances for tests: ``Instance``, fmpy's FMU2Slave with its log captured and
+the status of each call returned instead of raised; ``Unit``, one of either FMI version with its
+log's messages kept."""
 import ctypes
 import zipfile
 from pathlib import Path
+
+import pytest
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 _libc = ctypes.CDLL(None)
@@ -68,6 +72,59 @@ class Instance:
     def free(self):
         self.slave.terminate()
         self.slave.freeInstance()
+
+
+class Unit:
+    """One co-simulation instance of an FMU of either FMI version, driven through fmpy, its log kept."""
+
+    def __init__(self, path, name, unzip=None):
+        self.description = read_model_description(path)
+        self.fmi = self.description.fmiVersion[0]
+        self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
+        self.log = []
+        kind = FMU2Slave if self.fmi == "2" else FMU3Slave
+        token = self.description.guid if self.fmi == "2" else self.description.instantiationToken
+        self.slave = kind(guid=token, unzipDirectory=unzip or extract(path), instanceName=name,
+                          modelIdentifier=self.description.coSimulation.modelIdentifier)
+        if self.fmi == "2":
+            self.callbacks = fmi2CallbackFunctions()
+            self.callbacks.logger = fmi2CallbackLoggerTYPE(
+                lambda env, name, status, category, message: self.log.append(message.decode()))
+            self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+            self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+            self.slave.instantiate(callbacks=self.callbacks)
+        else:
+            self.logger = fmi3LogMessageCallback(
+                lambda env, status, category, message: self.log.append(message.decode()))
+            self.slave.instantiate(logMessage=self.logger)
+
+    def start(self):
+        if self.fmi == "2":
+            self.slave.setupExperiment(startTime=0.0)
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+
+    def get(self, *names):
+        read = self.slave.getReal if self.fmi == "2" else self.slave.getFloat64
+        return list(read([self.vr[n] for n in names]))
+
+    def set(self, **values):
+        write = self.slave.setReal if self.fmi == "2" else self.slave.setFloat64
+        write([self.vr[n] for n in values], list(values.values()))
+
+    def step(self, k, h=0.005):
+        """Step k of h [s]: from k h to (k + 1) h."""
+        self.slave.doStep(k * h, h)
+
+    def refused(self, function, *args):
+        """The last message of a call that must fail with an error."""
+        with pytest.raises(FMICallException) as failure:
+            getattr(self.slave, function)(*args)
+        assert failure.value.status == 3  # fmi2Error, fmi3Error
+        return self.errors()[-1]
+
+    def errors(self):
+        return self.log
 
 
 def faulty_copy(fmu, folder):

@@ -3,12 +3,16 @@ Reals and steps go to the model object without pythonfmu's export library, and b
 pythonfmu's calls do. The second implementation to compare with is pythonfmu itself, which a
 worker process of the separate-process mode still goes through (tests/test_separate_process.py
 shows their runs byte-equal)."""
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from fmpy.fmi1 import FMICallException
+
+from fmi_instance import Unit
 
 VARIABLE = "GANTRY_CRANE_FMUS_SEPARATE_PROCESS"
 
@@ -71,3 +75,127 @@ def test_an_fmi3_model_that_raises_ends_its_instance_with_pythonfmu3s_fatal_mess
     fatal = next(i for i, line in enumerate(lines) if FATAL[0] in line)
     assert lines[fatal + 1] == FATAL[1], lines
     assert next(i for i, line in enumerate(lines) if "about to raise at t = 0.01 s" in line) < fatal
+
+
+# --- plans: the gets and sets of Reals the layer carries out itself ----------------------------
+def _packed(unit, module):
+    """The module ``module`` (e.g. fmu_framework.fmi2) of the FMU of ``unit``, as its
+    instantiation imported it into this process."""
+    entry = (Path(unit.slave.unzipDirectory) / "resources" / "slavemodule.txt").read_text().strip()
+    return sys.modules[f"{entry.removesuffix('_entry')}.{module}"]
+
+
+def _counted_unit(built, model, monkeypatch):
+    """A Unit of ``model`` whose slave's getter and setter of Reals count their calls: {name: count}."""
+    first = Unit(built[model], "first")  # imports the FMU's modules into this process
+    slave = _packed(first, f"fmu_framework.fmi{first.fmi}")
+    slave = slave.Fmi2Slave if first.fmi == "2" else slave.Fmi3Slave
+    first.slave.freeInstance()
+    names = ("get_real", "set_real") if first.fmi == "2" else ("get_float64", "set_float64")
+    counts = dict.fromkeys(("get", "set"), 0)
+    for access, name in zip(counts, names):
+        def counting(self, *args, _method=getattr(slave, name), _access=access):
+            counts[_access] += 1
+            return _method(self, *args)
+        monkeypatch.setattr(slave, name, counting)
+    return Unit(built[model], "counted"), counts  # its methods bound by the layer after the patch
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_repeated_gets_and_sets_are_answered_by_the_layer_and_refusals_by_the_model(fmus, fmus3, fmi, monkeypatch):
+    """The first get or set of a list of references goes to the model's methods, which plan it;
+    the next ones the layer answers from the plan. A value out of the plan's bounds (NaN among
+    them) and a set in another mode go to the model again, which refuses them with its message.
+    The values reach the model: the states after ten steps are those of the plant's equations
+    integrated here."""
+    from crane import parameters
+    from crane.integrate import advance
+    from crane.plant import state_derivative
+    plant, calls = _counted_unit(fmus if fmi == "2" else fmus3, "CranePlant", monkeypatch)
+    for _ in range(3):
+        plant.set(M=7.0)
+    assert calls == {"get": 0, "set": 1}
+    setter = "setReal" if fmi == "2" else "setFloat64"
+    assert "M = nan refused" in plant.refused(setter, [plant.vr["M"]], [math.nan])
+    assert "M = 1000001.0 refused" in plant.refused(setter, [plant.vr["M"]], [1e6 + 1])
+    assert calls == {"get": 0, "set": 3}
+    plant.start()  # (FMI 3.0's layer sets the start time through the setter)
+    made = calls["set"]
+    refusal = plant.refused(setter, [plant.vr["M"]], [7.5])  # planned in instantiated mode only
+    assert "M is a fixed parameter" in refusal and "not in step mode" in refusal
+    for _ in range(3):
+        assert plant.get("M") == [7.0]
+    assert calls == {"get": 1, "set": made + 1}
+    p = {**parameters.TESTBED, "M": 7.0}
+    y = (0.0, 0.0, 0.0, 0.0)
+    for k in range(10):
+        plant.set(F_a=1.0 + k)
+        plant.step(k)
+        y = advance(lambda z: state_derivative(z, 1.0 + k, p["M"], p["m"], p["l"], p["g"], p["F_r0"], p["epsilon"],
+                                               p["k_r"]), y, 0.005, 1e-10, 1e-10, 20000)[0]
+        assert plant.get("x", "x_dot", "theta", "theta_dot") == list(y)
+    assert calls == {"get": 2, "set": made + 2}
+    plant.slave.freeInstance()
+
+
+def _operations(seed, count=400):
+    """A seeded sequence of what an importer does with a controller: sets of its inputs (now and
+    then a value it must refuse), gets of its outputs, steps."""
+    import random
+    draw = random.Random(seed)
+    inputs, outputs = ("x", "x_dot", "theta", "theta_dot", "x_d"), ("F_a", "F", "x", "theta")
+    for k in range(count):
+        kind = draw.random()
+        if kind < 0.45:
+            names = draw.sample(inputs, draw.randint(1, 3))
+            values = [draw.choice((math.nan, math.inf, 2e4)) if draw.random() < 0.05 else draw.uniform(-2, 2)
+                      for _ in names]
+            yield "set", names, values
+        elif kind < 0.85:
+            yield "get", draw.sample(outputs, draw.randint(1, 3)), None
+        else:
+            yield "step", None, None
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_the_layers_plans_answer_every_call_as_the_model_classes_do(fmus, fmus3, fmi):
+    """Two implementations of the same calls: the FMU through fmpy (the layer's plans, the model's
+    methods where there is none) and the model class in this process called directly (its own
+    plans and checks). A seeded mix of sets, refusals, gets and steps gives the same statuses,
+    values to the bit and messages."""
+    from fmu_controller.crane_controller import CraneController
+    from fmu_framework.model import fmu_class
+    if fmi == "2":
+        from fmu_framework.fmi2 import Fmi2Slave as Slave
+    else:
+        from fmu_framework.fmi3 import Fmi3Slave as Slave
+    fmu = Unit((fmus if fmi == "2" else fmus3)["CraneController"], "controller")
+    direct = fmu_class(CraneController, Slave)(instance_name="controller")
+    refs = fmu.vr
+    get, put = (fmu.slave.getReal, fmu.slave.setReal) if fmi == "2" else (fmu.slave.getFloat64, fmu.slave.setFloat64)
+    direct_get, direct_put = ((direct.get_real, direct.set_real) if fmi == "2"
+                              else (direct.get_float64, direct.set_float64))
+    fmu.start()
+    direct.enter_initialization_mode()
+    direct.exit_initialization_mode()
+    k = 0
+    for operation, names, values in _operations(seed=int(fmi)):
+        if operation == "set":
+            before = len(fmu.log)
+            try:
+                put([refs[n] for n in names], values)
+                status = 0
+            except FMICallException as failure:
+                status = failure.status
+            direct.log_queue.clear()
+            direct_put([refs[n] for n in names], values)
+            said = [message.msg for message in direct.log_queue]
+            assert (status, fmu.log[before:]) == ((3, said) if said else (0, [])), (names, values)
+        elif operation == "get":
+            assert list(get([refs[n] for n in names])) == direct_get([refs[n] for n in names]), names
+        else:
+            fmu.step(k)
+            direct.do_step(k * 0.005, 0.005)
+            k += 1
+    assert k > 20
+    fmu.slave.freeInstance()

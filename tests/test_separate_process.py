@@ -21,7 +21,8 @@ from fmpy import extract, read_model_description
 from conftest import c_host_environment
 from cosim_helpers import cosim
 from fmu_framework.build import WORKER, build_fmu
-from test_fmu_state import HALF, Unit, run
+from fmi_instance import Unit
+from test_fmu_state import HALF, run
 
 VARIABLE = "GANTRY_CRANE_FMUS_SEPARATE_PROCESS"
 TIMEOUT_VARIABLE = "GANTRY_CRANE_FMUS_CALL_TIMEOUT"

@@ -277,9 +277,13 @@ def _emit(plan, recorder, write_rows, count):
     if write_rows is not None:
         write_rows(rows, plan.width, plan.column_kinds)
         return
-    kinds = plan.column_kinds
+    kinds, width = plan.column_kinds, plan.width
+    if all(kind == "Real" for kind in kinds):  # the common case: the row's floats as they are
+        for start in range(0, count * width, width):
+            recorder(rows[start], rows[start + 1:start + width].tolist())
+        return
     for r in range(count):
-        row = rows[r * plan.width:(r + 1) * plan.width]
+        row = rows[r * width:(r + 1) * width]
         recorder(row[0], [bool(v) if kind == "Boolean" else int(v) if kind != "Real" else v
                           for v, kind in zip(row[1:], kinds)])
 

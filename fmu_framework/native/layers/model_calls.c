@@ -9,6 +9,18 @@
  * looked up once per instance, the arguments are built directly, and the log queue is looked
  * at only when it holds something.
  *
+ * Plans: a get or a set of Reals that the model has planned (fmu_framework.model: the checks
+ * that depend on the value references alone, done once) is carried out here, without calling
+ * into Python code: the model's ``native_plan`` gives the plan as data after the first such call
+ * has gone through its methods, and the layer keeps it for the instance. A get computes the
+ * outputs if the model says they are stale (``compute_outputs``, then ``_stale`` False, as
+ * ``Model._read`` does) and reads the planned attributes with float(); a set compares each value
+ * with the planned bounds (a NaN fails, as in Python) and, if every one is within, sets the
+ * attributes to the values and ``_stale`` True, as ``Model._write`` does; a value out of bounds
+ * goes to the model's setter, whose checked path refuses it with its message. A set's plan
+ * holds for the mode it was made in (the same mode object: another mode, or an equal text made
+ * anew by a restored state, goes through the setter and learns its plan).
+ *
  * What stays the same: the model's methods called (get_real, set_real, do_step of
  * fmu_framework's slaves, with lists as pythonfmu passes them, value references as C ints), the
  * status they give (a step answered False is fmi2Discard), the messages of the log queue and
@@ -42,6 +54,13 @@ static struct {
     unsigned long (*Thread_get_thread_ident)(void);
     Object *(*Import_ImportModule)(const char *);
     Object *(*Object_GetAttrString)(Object *, const char *);
+    Object *(*Object_GetAttr)(Object *, Object *);
+    int (*Object_SetAttr)(Object *, Object *, Object *);
+    Object *(*Unicode_InternFromString)(const char *);
+    Object *(*Number_Float)(Object *);
+    Object *(*Bool_FromLong)(long);
+    ptrdiff_t (*Tuple_Size)(Object *);
+    Object *(*Tuple_GetItem)(Object *, ptrdiff_t);
     Object *(*Object_Call)(Object *, Object *, Object *);
     Object *(*Object_CallNoArgs)(Object *);
     Object *(*Object_Repr)(Object *);
@@ -78,6 +97,9 @@ static int bindPython(void) {
     BIND(GILState_Ensure, "PyGILState_Ensure") BIND(GILState_Release, "PyGILState_Release")
     BIND(Thread_get_thread_ident, "PyThread_get_thread_ident") BIND(Import_ImportModule, "PyImport_ImportModule")
     BIND(Object_GetAttrString, "PyObject_GetAttrString") BIND(Object_Call, "PyObject_Call")
+    BIND(Object_GetAttr, "PyObject_GetAttr") BIND(Object_SetAttr, "PyObject_SetAttr")
+    BIND(Unicode_InternFromString, "PyUnicode_InternFromString") BIND(Number_Float, "PyNumber_Float")
+    BIND(Bool_FromLong, "PyBool_FromLong") BIND(Tuple_Size, "PyTuple_Size") BIND(Tuple_GetItem, "PyTuple_GetItem")
     BIND(Object_CallNoArgs, "PyObject_CallNoArgs") BIND(Object_Repr, "PyObject_Repr")
     BIND(Object_IsTrue, "PyObject_IsTrue") BIND(Dict_GetItem, "PyDict_GetItem") BIND(Dict_DelItem, "PyDict_DelItem")
     BIND(Tuple_New, "PyTuple_New") BIND(Tuple_SetItem, "PyTuple_SetItem") BIND(List_New, "PyList_New")
@@ -92,9 +114,29 @@ static int bindPython(void) {
     return 1;
 }
 
+/* A planned get or set of Reals (see the top of the file). */
+typedef struct {
+    int set;            /* 0: a get; 1: a set */
+    size_t n;
+    unsigned int *vr;   /* the call's value references, as the host gave them */
+    Object *mode;       /* a set's mode (a strong reference); NULL for a get */
+    Object **names;     /* the attributes, n strong references */
+    double *low, *high; /* a set's bounds */
+} Plan;
+
+/* Plans kept per instance: an importer makes a few kinds of call per step; a host that makes
+   more reuses the places in turn. Longer calls are not planned here (they go to the model). */
+#define PLANS 8
+#define PLANNED_REFERENCES 64
+
 struct ModelCalls {
-    Object *get, *set, *step;  /* the model's bound methods */
+    Object *model;             /* the model object */
+    Object *get, *set, *step;  /* its bound methods */
+    Object *compute, *plan;    /* compute_outputs and native_plan, bound */
     Object *queue;             /* its log_queue, a list of pythonfmu's LogMsg */
+    Object *staleName, *modeName, *statusName, *terminateName; /* interned */
+    Plan plans[PLANS];
+    size_t planCount, nextPlan;
     int stepResult;            /* do_step answers an Fmi3StepResult (FMI 3.0), not a truth value */
     ModelLog *log;
     void *environment;
@@ -127,11 +169,29 @@ static Object *handedOver(const char *className) {
     return model;
 }
 
+static void forget(Plan *plan) {
+    for (size_t i = 0; plan->names && i < plan->n; i++) drop(plan->names[i]);
+    drop(plan->mode);
+    free(plan->names);
+    free(plan->vr);
+    free(plan->low);
+    free(plan->high);
+    memset(plan, 0, sizeof(*plan));
+}
+
 static void releaseHeld(ModelCalls *calls) {
+    for (size_t i = 0; i < calls->planCount; i++) forget(&calls->plans[i]);
+    drop(calls->model);
     drop(calls->get);
     drop(calls->set);
     drop(calls->step);
+    drop(calls->compute);
+    drop(calls->plan);
     drop(calls->queue);
+    drop(calls->staleName);
+    drop(calls->modeName);
+    drop(calls->statusName);
+    drop(calls->terminateName);
     free(calls);
 }
 
@@ -142,14 +202,22 @@ ModelCalls *modelCallsAdopt(const char *className, const char *getter, const cha
     ModelCalls *calls = (ModelCalls *)calloc(1, sizeof(ModelCalls));
     Object *model = calls ? handedOver(className) : NULL;
     if (model) {
+        calls->model = model;
         calls->get = attributeOf(model, getter);
         calls->set = attributeOf(model, setter);
         calls->step = attributeOf(model, "do_step");
+        calls->compute = attributeOf(model, "compute_outputs");
+        calls->plan = attributeOf(model, "native_plan");
         calls->queue = attributeOf(model, "log_queue");
-        drop(model);
+        calls->staleName = py.Unicode_InternFromString("_stale");
+        calls->modeName = py.Unicode_InternFromString("mode");
+        calls->statusName = py.Unicode_InternFromString("status");
+        calls->terminateName = py.Unicode_InternFromString("terminateSimulation");
     }
     ModelCalls *adopted = NULL;
-    if (calls && calls->get && calls->set && calls->step && calls->queue && py.List_Size(calls->queue) >= 0) {
+    if (calls && calls->get && calls->set && calls->step && calls->compute && calls->plan && calls->queue &&
+        calls->staleName && calls->modeName && calls->statusName && calls->terminateName &&
+        py.List_Size(calls->queue) >= 0) {
         adopted = calls;
         adopted->stepResult = stepResult;
         adopted->log = log;
@@ -243,8 +311,128 @@ static Object *call(Object *method, Object *first, Object *second) {
     return result;
 }
 
+/* The plan kept for this call, or NULL. */
+static Plan *planned(ModelCalls *calls, int set, const unsigned int vr[], size_t nvr, Object *mode) {
+    for (size_t i = 0; i < calls->planCount; i++) {
+        Plan *plan = &calls->plans[i];
+        if (plan->set == set && plan->n == nvr && plan->mode == mode && !memcmp(plan->vr, vr, nvr * sizeof(*vr)))
+            return plan;
+    }
+    return NULL;
+}
+
+/* The names of ``names``, a tuple of n texts, into ``plan`` (strong references); 0 if it is not one. */
+static int takeNames(Plan *plan, Object *names) {
+    if (!names || py.Tuple_Size(names) != (ptrdiff_t)plan->n) return 0;
+    plan->names = (Object **)calloc(plan->n, sizeof(Object *));
+    for (size_t i = 0; plan->names && i < plan->n; i++) {
+        plan->names[i] = py.Tuple_GetItem(names, (ptrdiff_t)i);
+        if (!plan->names[i] || !py.Unicode_AsUTF8(plan->names[i])) {
+            plan->names[i] = NULL;
+            return 0;
+        }
+        py.IncRef(plan->names[i]);
+    }
+    return plan->names != NULL;
+}
+
+/* ``bounds``, a tuple of n floats, into a new array; NULL if it is not one. */
+static double *takeBounds(Object *bounds, size_t n) {
+    if (!bounds || py.Tuple_Size(bounds) != (ptrdiff_t)n) return NULL;
+    double *taken = (double *)malloc(n * sizeof(double));
+    for (size_t i = 0; taken && i < n; i++) {
+        taken[i] = py.Float_AsDouble(py.Tuple_GetItem(bounds, (ptrdiff_t)i));
+        if (taken[i] == -1.0 && py.Err_Occurred()) {
+            free(taken);
+            return NULL;
+        }
+    }
+    return taken;
+}
+
+/* After a get or set that went through the model's methods: keep its plan, if it has one now. */
+static void learn(ModelCalls *calls, int set, const unsigned int vr[], size_t nvr) {
+    if (nvr == 0 || nvr > PLANNED_REFERENCES) return;
+    Object *access = py.Unicode_InternFromString(set ? "set" : "get");
+    Object *answer = access ? call(calls->plan, access, references(vr, nvr)) : NULL;
+    Plan plan = {set, nvr, NULL, NULL, NULL, NULL, NULL};
+    int taken = 0;
+    if (answer && (plan.vr = (unsigned int *)malloc(nvr * sizeof(*vr)))) {
+        memcpy(plan.vr, vr, nvr * sizeof(*vr));
+        if (!set) {
+            taken = takeNames(&plan, answer);
+        } else if (py.Tuple_Size(answer) == 4) {
+            plan.mode = py.Tuple_GetItem(answer, 0);
+            if (plan.mode) py.IncRef(plan.mode);
+            taken = plan.mode && takeNames(&plan, py.Tuple_GetItem(answer, 1)) &&
+                    (plan.low = takeBounds(py.Tuple_GetItem(answer, 2), nvr)) &&
+                    (plan.high = takeBounds(py.Tuple_GetItem(answer, 3), nvr));
+        }
+    }
+    drop(answer);
+    py.Err_Clear(); /* None, or no plan: the call keeps going to the model */
+    if (!taken) {
+        forget(&plan);
+        return;
+    }
+    size_t place = calls->planCount < PLANS ? calls->planCount++ : calls->nextPlan++ % PLANS;
+    forget(&calls->plans[place]);
+    calls->plans[place] = plan;
+}
+
+/* A planned get: 0, or Fatal if the model raised. */
+static int getPlanned(ModelCalls *calls, const Plan *plan, double values[], const char *what) {
+    Object *stale = py.Object_GetAttr(calls->model, calls->staleName);
+    int outdated = stale ? py.Object_IsTrue(stale) : -1;
+    drop(stale);
+    if (outdated < 0) return raised(calls, what);
+    if (outdated) {
+        Object *done = py.Object_CallNoArgs(calls->compute);
+        if (!done) return raised(calls, what);
+        py.DecRef(done);
+        Object *no = py.Bool_FromLong(0);
+        int failed = py.Object_SetAttr(calls->model, calls->staleName, no) < 0;
+        drop(no);
+        if (failed) return raised(calls, what);
+    }
+    for (size_t i = 0; i < plan->n; i++) {
+        Object *value = py.Object_GetAttr(calls->model, plan->names[i]);
+        Object *number = value ? py.Number_Float(value) : NULL; /* float(value), as Model._read converts */
+        drop(value);
+        if (!number) return raised(calls, what);
+        values[i] = py.Float_AsDouble(number);
+        py.DecRef(number);
+    }
+    drain(calls);
+    return 0;
+}
+
+/* A planned set: 0; Fatal if the model raised; -1 (nothing done) if a value is out of bounds. */
+static int setPlanned(ModelCalls *calls, const Plan *plan, const double values[], const char *what) {
+    for (size_t i = 0; i < plan->n; i++)
+        if (!(plan->low[i] <= values[i] && values[i] <= plan->high[i])) return -1;
+    for (size_t i = 0; i < plan->n; i++) {
+        Object *value = py.Float_FromDouble(values[i]);
+        int failed = !value || py.Object_SetAttr(calls->model, plan->names[i], value) < 0;
+        drop(value);
+        if (failed) return raised(calls, what);
+    }
+    Object *yes = py.Bool_FromLong(1);
+    int failed = py.Object_SetAttr(calls->model, calls->staleName, yes) < 0;
+    drop(yes);
+    if (failed) return raised(calls, what);
+    drain(calls);
+    return 0;
+}
+
 int modelGet(ModelCalls *calls, const unsigned int vr[], size_t nvr, double values[], const char *what) {
     GilState gil = py.GILState_Ensure();
+    const Plan *plan = planned(calls, 0, vr, nvr, NULL);
+    if (plan) {
+        int status = getPlanned(calls, plan, values, what);
+        py.GILState_Release(gil);
+        return status;
+    }
     Object *arguments = py.Tuple_New(1);
     Object *list = arguments ? references(vr, nvr) : NULL;
     Object *result = NULL;
@@ -269,7 +457,10 @@ int modelGet(ModelCalls *calls, const unsigned int vr[], size_t nvr, double valu
             if (values[i] == -1.0 && py.Err_Occurred()) status = raised(calls, what);
         }
         py.DecRef(result);
-        if (status == 0) drain(calls);
+        if (status == 0) {
+            drain(calls);
+            learn(calls, 0, vr, nvr);
+        }
     }
     py.GILState_Release(gil);
     return status;
@@ -277,6 +468,15 @@ int modelGet(ModelCalls *calls, const unsigned int vr[], size_t nvr, double valu
 
 int modelSet(ModelCalls *calls, const unsigned int vr[], size_t nvr, const double values[], const char *what) {
     GilState gil = py.GILState_Ensure();
+    Object *mode = py.Object_GetAttr(calls->model, calls->modeName);
+    py.Err_Clear();
+    const Plan *plan = mode ? planned(calls, 1, vr, nvr, mode) : NULL;
+    drop(mode); /* a plan holds its mode: the pointer compared stays that object's */
+    int status = plan ? setPlanned(calls, plan, values, what) : -1;
+    if (status >= 0) {
+        py.GILState_Release(gil);
+        return status;
+    }
     Object *list = py.List_New((ptrdiff_t)nvr);
     for (size_t i = 0; list && i < nvr; i++) {
         Object *item = py.Float_FromDouble(values[i]);
@@ -286,10 +486,11 @@ int modelSet(ModelCalls *calls, const unsigned int vr[], size_t nvr, const doubl
         }
     }
     Object *result = list ? call(calls->set, references(vr, nvr), list) : NULL;
-    int status = result ? 0 : raised(calls, what);
+    status = result ? 0 : raised(calls, what);
     if (result) {
         py.DecRef(result);
         drain(calls);
+        if (!plan) learn(calls, 1, vr, nvr); /* a value out of a plan's bounds was refused: nothing to learn */
     }
     py.GILState_Release(gil);
     return status;
@@ -297,9 +498,9 @@ int modelSet(ModelCalls *calls, const unsigned int vr[], size_t nvr, const doubl
 
 /* The status an Fmi3StepResult gives, and its terminateSimulation into ``*terminate``; -1 with an
    error set if it has neither. */
-static int stepResultStatus(Object *result, int *terminate) {
-    Object *status = py.Object_GetAttrString(result, "status");
-    Object *end = status ? py.Object_GetAttrString(result, "terminateSimulation") : NULL;
+static int stepResultStatus(ModelCalls *calls, Object *result, int *terminate) {
+    Object *status = py.Object_GetAttr(result, calls->statusName);
+    Object *end = status ? py.Object_GetAttr(result, calls->terminateName) : NULL;
     long value = end ? py.Long_AsLong(status) : -1;
     int ending = end ? py.Object_IsTrue(end) : -1;
     drop(status);
@@ -316,7 +517,7 @@ int modelStep(ModelCalls *calls, double currentTime, double stepSize, int *termi
     int status = -1;
     if (result) {
         if (calls->stepResult) {
-            status = stepResultStatus(result, terminate);
+            status = stepResultStatus(calls, result, terminate);
         } else {
             int ok = py.Object_IsTrue(result);
             status = ok < 0 ? -1 : ok ? 0 : 2;

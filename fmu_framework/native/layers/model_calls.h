@@ -31,7 +31,8 @@ ModelCalls *modelCallsAdopt(const char *className, const char *getter, const cha
 /* Lets go of the model object (nothing if ``calls`` is NULL); the Python is still up. */
 void modelCallsRelease(ModelCalls *calls);
 
-/* A get, a set, a step, as pythonfmu makes them: the status (0 OK, 2 Discard: the step cannot be
+/* A get, a set, a step, as pythonfmu makes them (a get or a set the model has planned is carried
+   out here, model_calls.c says how): the status (0 OK, 2 Discard: the step cannot be
    computed, 4 Fatal: the model raised, said in the log as pythonfmu says it; a step's is the
    status its Fmi3StepResult gives, and ``*terminate`` whether it asks to end the simulation).
    ``what`` names the call in pythonfmu's terms for that message ("[getReal] PyObject_CallMethod"). */
