@@ -1,4 +1,6 @@
 """Figures of runs: position, swing in degrees and actuator force over time."""
+import math
+
 import numpy as np
 
 
@@ -9,6 +11,35 @@ def subplots(nrows=1, ncols=1, figsize=None, **kwargs):
     from matplotlib.figure import Figure
     figure = Figure(figsize=figsize)
     return figure, figure.subplots(nrows, ncols, **kwargs)
+
+
+#: [dots per inch] the figures of runs are written at
+DPI = 110
+
+
+def envelope(t, y, pixels):
+    """``(t, y)`` thinned to what a line ``pixels`` wide can show: the points split into ``pixels``
+    runs of consecutive points, and of each run its first, lowest, highest and last, in their
+    order. A line through them covers the pixels that one through every point covers, so no peak
+    is lost, and drawing it costs the figure's width, not the run's length. Fewer than four
+    points a pixel, or a value that is not finite (a gap matplotlib draws as one), are returned
+    as they are."""
+    t, y = np.asarray(t), np.asarray(y)
+    n = len(y)
+    if n <= 4 * pixels or not np.all(np.isfinite(y)):
+        return t, y
+    size = -(-n // pixels)
+    padded = np.concatenate([y, np.full(size * pixels - n, y[-1])]).reshape(pixels, size)
+    starts = np.arange(pixels) * size
+    kept = np.concatenate([starts, starts + padded.argmin(axis=1), starts + padded.argmax(axis=1),
+                           np.minimum(starts + size - 1, n - 1)])
+    kept = np.unique(np.minimum(kept, n - 1))
+    return t[kept], y[kept]
+
+
+def line(axis, t, y, *style, **options):
+    """``axis.plot`` of ``envelope(t, y)`` for the width of the axis's figure at ``DPI``."""
+    return axis.plot(*envelope(t, y, int(math.ceil(axis.figure.get_figwidth() * DPI))), *style, **options)
 
 
 def _axes(title):
@@ -28,14 +59,14 @@ def overlay(runs, roles, title, path):
     figure, axes = _axes(title)
     for label, results in runs:
         t = results["time"]
-        axes[0].plot(t, results[roles["position"]], label=label)
-        axes[1].plot(t, np.degrees(results[roles["angle"]]), label=label)
-        axes[2].plot(t, results[roles["force"]], label=label)
+        line(axes[0], t, results[roles["position"]], label=label)
+        line(axes[1], t, np.degrees(results[roles["angle"]]), label=label)
+        line(axes[2], t, results[roles["force"]], label=label)
     if runs:
-        axes[0].plot(runs[0][1]["time"], runs[0][1][roles["target"]], "k:", linewidth=0.8, label="x_d")
+        line(axes[0], runs[0][1]["time"], runs[0][1][roles["target"]], "k:", linewidth=0.8, label="x_d")
     axes[0].legend(loc="lower right", fontsize="small")
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    figure.savefig(path, dpi=DPI)
 
 
 def run_plot(results, roles, system, path, types=None):
@@ -47,9 +78,10 @@ def run_plot(results, roles, system, path, types=None):
     names = [n for n in results if n != "time" and results[n].dtype.kind == "f" and (types or {}).get(n, "Real") == "Real"]
     figure, axis = subplots(figsize=(8, 4))
     for name in names:
-        axis.plot(results["time"], results[name], label=name)
+        line(axis, results["time"], results[name], label=name)
     axis.set_xlabel("t [s]")
     axis.grid(True)
-    axis.legend(fontsize="small")
+    # beside the axes, never over a line: "best" would test every point of every line for a place
+    axis.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    figure.savefig(path, dpi=DPI)

@@ -430,11 +430,12 @@ def plot(recording, curves, result, path):
     shown = {"x": (1.0, "x [m]"), "theta": (180 / math.pi, "theta [deg]")}
     for axis, (name, _) in zip(axes, MEASURED):
         factor, label = shown[name]
-        axis.plot(recording.time, recording.measured[name] * factor, color="0.2", lw=2.5, alpha=0.35, label="recorded")
+        plots.line(axis, recording.time, recording.measured[name] * factor, color="0.2", lw=2.5, alpha=0.35,
+                   label="recorded")
         for which, style in (("before", "--"), ("after", "-")):
             error = result["rms"][name][which] * factor
-            axis.plot(recording.time, curves[which][name] * factor, style, lw=1.2,
-                      label=f"{'start values' if which == 'before' else 'identified'} (RMS {error:.3g})")
+            plots.line(axis, recording.time, curves[which][name] * factor, style, lw=1.2,
+                       label=f"{'start values' if which == 'before' else 'identified'} (RMS {error:.3g})")
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
         axis.legend(loc="best", fontsize=8)

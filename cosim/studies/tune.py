@@ -120,8 +120,8 @@ def plot(scenarios, responses, path, result):
                 continue
             roles = scenario.load(name).annotations["metrics"]
             time = np.array(trajectory["time"])
-            axes[0, column].plot(time, trajectory[roles["position"]], style, label=which)
-            axes[1, column].plot(time, np.degrees(trajectory[roles["angle"]]), style, label=which)
+            plots.line(axes[0, column], time, trajectory[roles["position"]], style, label=which)
+            plots.line(axes[1, column], time, np.degrees(trajectory[roles["angle"]]), style, label=which)
         axes[0, column].set_title(name)
         axes[0, column].set_ylabel("x [m]")
         axes[1, column].set_ylabel("theta [deg]")

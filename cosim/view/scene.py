@@ -13,6 +13,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 TRAIL = 1.5  # [s] of the load's path drawn behind it, fading
+#: the most segments a trail is drawn with: at 5 ms a row, 1.5 s are 300 rows, five times what a
+#: frame shows of a path a few dozen pixels long, and the trail's segments were a third of a frame's cost
+TRAIL_SEGMENTS = 60
 CART = "#1f5fa8"
 LOAD = "#c0392b"
 
@@ -70,9 +73,11 @@ class Lane:
         self.load.set_data([load[0]], [load[1]])
         self.target.set_xdata([target, target])
         self.target_marker.set_data([target], [0.22 * l])
-        first = np.searchsorted(run.time, t - TRAIL)
-        xs = run.position[first:index + 1] + l * np.sin(run.angle[first:index + 1])
-        ys = -l * np.cos(run.angle[first:index + 1])
+        first = int(np.searchsorted(run.time, t - TRAIL))
+        stride = max(1, -(-(index - first) // TRAIL_SEGMENTS))
+        rows = np.arange(index, first - 1, -stride)[::-1]  # the current row always, evenly back from it
+        xs = run.position[rows] + l * np.sin(run.angle[rows])
+        ys = -l * np.cos(run.angle[rows])
         points = np.column_stack([xs, ys])
         segments = np.stack([points[:-1], points[1:]], axis=1) if len(points) > 1 else np.zeros((0, 2, 2))
         self.trail.set_segments(segments)
