@@ -75,10 +75,10 @@ def _our_errors(report):
     return found
 
 
-@pytest.mark.parametrize("fmi", ["2", "3"])
-def test_a_python_host_that_simulates_every_fmu_exits_cleanly(fmi, fmus, fmus3):
-    models = fmus if fmi == "2" else fmus3
-    paths = [str(models[name]) for name in sorted(models)]
+def test_a_python_host_that_simulates_every_fmu_exits_cleanly(fmus, fmus3):
+    """Every FMU of both FMI versions in one process (valgrind's start of Python and fmpy, a
+    quarter of the test's time, once)."""
+    paths = [str(models[name]) for models in (fmus, fmus3) for name in sorted(models)]
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONHOME", "LD_PRELOAD")}
     done, report = _valgrind([sys.executable, "-c", DRIVER, *paths], env)
     assert done.returncode == 0, _own_lines(report)
