@@ -65,7 +65,7 @@ def python_figures(count):
     plain = struct.Struct("<IHHIQdd")
 
     def unauthenticated(k):
-        plain.unpack(plain.pack(protocol.MAGIC, 2, 1, number, k + 1, 0.005 * k, 2.5))
+        plain.unpack(plain.pack(protocol.MAGIC, protocol.VERSION, 1, number, k + 1, 0.005 * k, 2.5))
 
     forged = bytearray(protocol.encode_command(session, protocol.Command(1, 0.005, 2.5)))
     forged[-1] ^= 1

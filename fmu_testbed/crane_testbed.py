@@ -20,6 +20,8 @@ class CraneTestbed(model.Model):
         Variable("port", "parameter", "UDP port of the testbed", 47800, "", 1, 65535, kind="Integer"),
         Variable("key_file", "parameter", "the pre-shared key file (crane-testbed keygen); empty: the file that "
                  "GANTRY_CRANE_TESTBED_KEY names, or no key (loopback only)", "", "", kind="String"),
+        Variable("rig", "parameter", "the name of the rig the bridge expects (crane-testbed --rig, the C testbed's "
+                 "--rig); a testbed of another name is refused; empty: any rig", "", "", kind="String"),
         Variable("timeout", "parameter", "how long one attempt waits for the answer", 0.05, "s", 1e-4, 60.0),
         Variable("retries", "parameter", "attempts after the first before the step fails", 3, "", 0, 100,
                  kind="Integer"),
@@ -47,7 +49,7 @@ class CraneTestbed(model.Model):
             self.link = None
         try:
             key, source = link.load_key(self.key_file)
-            self.link = link.Link(self.host, self.port, key, self.timeout, self.retries, source)
+            self.link = link.Link(self.host, self.port, key, self.timeout, self.retries, source, self.rig)
             self.link.handshake()
             self.answer = self.link.exchange(0.0, 0.0, "initialization")
         except (link.LinkError, keys.KeyFileError) as error:

@@ -10,7 +10,7 @@ import sys
 from cosim.engine.realtime import cpu_problems, prepare_process
 from crane import contract, parameters
 
-from . import addresses, keys
+from . import addresses, keys, protocol
 from .emulator import Emulator, Faults, PeerError, Settings
 
 
@@ -84,6 +84,9 @@ def main(argv=None):
                         help="the pre-shared key file (crane-testbed keygen); needed off loopback")
     parser.add_argument("--peer", metavar="HOST:PORT", help="serve only datagrams from this address, a name resolved "
                         "as --host is ([::1]:PORT for IPv6; default: any)")
+    parser.add_argument("--rig", default="", metavar="NAME",
+                        help="the rig's name, which every WELCOME carries and a bridge may require (at most 32 bytes "
+                             "of UTF-8; default none)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE", help="a plant parameter (M, m, l, g, F_r0, epsilon, k_r)")
     parser.add_argument("--set-file", action="append", metavar="identified.json",
                         help="the plant parameters crane-cosim identify found (before any --set)")
@@ -116,6 +119,10 @@ def main(argv=None):
         parser.error(f"--drop must be in [0, 1), got {args.drop}")
     if not 0 <= args.port <= 65535:
         parser.error(f"--port must be in [0, 65535], got {args.port}")
+    try:
+        protocol.rig_bytes(args.rig)
+    except ValueError as error:
+        parser.error(f"--rig: {error}")
     peer = None
     if args.peer:
         host, _, port = args.peer.rpartition(":")
@@ -136,7 +143,7 @@ def main(argv=None):
     try:
         key = keys.load(args.key) if args.key else None
         emulator = Emulator(settings, Faults(args.drop, args.delay, args.silent_after, args.seed), args.host, args.port,
-                            peer, key)
+                            peer, key, args.rig)
     except keys.KeyFileError as error:
         raise SystemExit(f"crane-testbed: {error}") from None
     except PeerError as error:

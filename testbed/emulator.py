@@ -87,7 +87,7 @@ class Emulator:
     the drive, the watchdog and fault injection did.
     """
 
-    def __init__(self, settings=None, faults=None, host="127.0.0.1", port=0, peer=None, key=None):
+    def __init__(self, settings=None, faults=None, host="127.0.0.1", port=0, peer=None, key=None, rig=""):
         keys.require_key_off_loopback(key, host, "crane-testbed does not listen on")
         self.settings = settings or Settings()
         self.faults = faults or Faults()
@@ -97,7 +97,7 @@ class Emulator:
             peer_address = addresses.resolve(*peer, family)[1] if peer else None
         except (OSError, UnicodeError) as error:
             raise PeerError(f"{peer[0]} is not an address of the family of {host}: {error}") from None
-        self.receiver = Receiver(key, peer_address)
+        self.receiver = Receiver(key, peer_address, rig)
         self.socket = socket.socket(family, socket.SOCK_DGRAM)
         self.socket.bind(bound)
         self.socket.setblocking(False)

@@ -28,17 +28,28 @@ class Link:
         Attempts after the first before a handshake or a step fails.
     key_source : str
         Where the key came from, for messages ("key file k.key", "no key").
+    rig : str
+        The name of the rig the bridge expects (a WELCOME names its rig): a testbed of another
+        name is refused by name; "" takes any rig.
     """
 
-    def __init__(self, host, port, key=None, timeout=0.05, retries=3, key_source="no key"):
+    def __init__(self, host, port, key=None, timeout=0.05, retries=3, key_source="no key", rig=""):
         try:
             family, self.peer = addresses.resolve(host, port)
         except (OSError, UnicodeError) as error:
             raise LinkError(f"testbed host {host!r} cannot be resolved: {error}") from None
         keys.require_key_off_loopback(key, self.peer[0], "the bridge does not talk to")
+        try:
+            protocol.rig_bytes(rig)
+        except ValueError as error:
+            raise LinkError(f"rig: {error}") from None
         self.auth = protocol.Authenticator(key or protocol.NO_KEY)
         self.key_source = key_source
         self.timeout, self.retries = timeout, retries
+        self.expected_rig = rig
+        self.rig = None         # the name of the rig that answered the handshake
+        self.idle = 0.0         # [s] the session's idle limit, from its WELCOME
+        self.active = 0.0       # [monotonic s] the WELCOME, then the last answer
         self.socket = socket.socket(family, socket.SOCK_DGRAM)
         loopback = keys.is_loopback(self.peer[0])
         v6 = family == socket.AF_INET6
@@ -93,12 +104,18 @@ class Link:
             if answer.bridge_nonce not in nonces:
                 raise protocol.ProtocolError("a WELCOME to another HELLO")
             return answer
+        patience = (self.retries + 1) * self.timeout
         for _ in range(self.retries + 1):
             nonces.append(os.urandom(protocol.NONCE_SIZE))
-            self.socket.sendto(protocol.encode_hello(self.auth, protocol.Hello(nonces[-1])), self.peer)
+            self.socket.sendto(protocol.encode_hello(self.auth, protocol.Hello(nonces[-1], patience)), self.peer)
             answer = self._receive(time.monotonic() + self.timeout, welcome)
             if answer is not None:
+                if self.expected_rig and answer.rig != self.expected_rig:
+                    raise LinkError(f"the testbed at {addresses.text(self.peer)} is the rig {answer.rig!r}, not "
+                                    f"{self.expected_rig!r} as the bridge's rig parameter says: refused (its key "
+                                    "is the same; is the address right?)")
                 self.session = protocol.Session.derive(self.auth.key, answer)
+                self.rig, self.idle, self.active = answer.rig, answer.idle, time.monotonic()
                 self.sequence = 0
                 return
             self.lost_answers += 1
@@ -110,12 +127,17 @@ class Link:
 
     def exchange(self, t, F_a, where):
         """Command F_a [N] for the step that ends at t [s] and return the STATE that answers it;
-        each attempt is a new COMMAND, the next sequence number. LinkError when all go unanswered."""
+        each attempt is a new COMMAND, the next sequence number. LinkError when all go unanswered.
+        A session idle for so long that the testbed could end it before the step's attempts are
+        over (its idle limit less the bridge's patience) is opened anew first."""
+        if time.monotonic() - self.active > self.idle - (self.retries + 1) * self.timeout:
+            self.handshake()
         first = self.sequence + 1
         for _ in range(self.retries + 1):
             self.send(t, F_a)
             answer = self._receive(time.monotonic() + self.timeout, lambda data: self.answer(data, first))
             if answer is not None:
+                self.active = time.monotonic()
                 return answer
             self.lost_answers += 1
         raise LinkError(f"the testbed at {addresses.text(self.peer)} did not answer {where} "

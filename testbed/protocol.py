@@ -1,11 +1,12 @@
-"""The testbed wire protocol, version 2: fixed little-endian UDP datagrams, each authenticated by
+"""The testbed wire protocol, version 3: fixed little-endian UDP datagrams, each authenticated by
 HMAC-SHA256 (docs/testbed-protocol.md).
 
 Every datagram starts with the same header: magic, protocol version, message type, session,
 sequence; and ends with a 16-byte MAC over everything before it. A session starts with a
-handshake: the bridge's HELLO carries its nonce, the testbed's WELCOME its own nonce and the
-session number, both MACed with the pre-shared key; the session key is derived from the
-pre-shared key and both nonces. Within the session the bridge sends COMMANDs (its clock and the
+handshake: the bridge's HELLO carries its nonce and its patience (how long it tries a step), the
+testbed's WELCOME its own nonce, the session number, its rig's name and the session's idle limit,
+both MACed with the pre-shared key; the session key is derived from the pre-shared key and both
+nonces. Within the session the bridge sends COMMANDs (its clock and the
 actuator force F_a) with growing sequence numbers, and the testbed answers each with a STATE
 (its clock, the encoder positions, the rates where it measures them, status flags), MACed with
 the session key.
@@ -21,25 +22,29 @@ import struct
 from typing import NamedTuple
 
 MAGIC = 0x59525243  # b"CRRY" little-endian: "crane, reply/request"
-VERSION = 2
+VERSION = 3
 COMMAND, STATE, HELLO, WELCOME = 1, 2, 3, 4
 
 KEY_SIZE = 32    # [bytes] of the pre-shared key
 NONCE_SIZE = 16  # [bytes] of each side's handshake nonce
 MAC_SIZE = 16    # [bytes]: HMAC-SHA256 truncated to its first 128 bits (docs/testbed-protocol.md says why)
+RIG_SIZE = 32    # [bytes] of a rig's name in a WELCOME: UTF-8, padded with NUL bytes
+#: [s] the longest patience of a bridge and idle limit of a session a datagram may carry
+MAX_PATIENCE = 1e4
 #: the key of a loopback link without a key file: the datagrams are checked for integrity and
 #: freshness, but they authenticate nothing, which is why a key is mandatory off loopback
 NO_KEY = bytes(KEY_SIZE)
 #: prefix of the session key derivation's message
-SESSION_LABEL = b"CRRY v2 session key"
+SESSION_LABEL = b"CRRY v3 session key"
 
 _HEADER = struct.Struct("<IHHIQ")  # magic, version, type, session, sequence
 HEADER_SIZE = _HEADER.size  # 20
 _BODIES = {
     COMMAND: struct.Struct("<dd"),          # time [s], F_a [N]
     STATE: struct.Struct("<dddddII"),      # time [s], x [m], theta [rad], x_dot [m/s], theta_dot [rad/s], flags, 0
-    HELLO: struct.Struct(f"<{NONCE_SIZE}s"),                    # the bridge's nonce
-    WELCOME: struct.Struct(f"<{NONCE_SIZE}s{NONCE_SIZE}s"),     # the bridge's nonce, the testbed's nonce
+    HELLO: struct.Struct(f"<{NONCE_SIZE}sd"),  # the bridge's nonce, its patience [s]
+    # the bridge's nonce, the testbed's nonce, the rig's name, the session's idle limit [s]
+    WELCOME: struct.Struct(f"<{NONCE_SIZE}s{NONCE_SIZE}s{RIG_SIZE}sd"),
 }
 SIZES = {kind: HEADER_SIZE + body.size + MAC_SIZE for kind, body in _BODIES.items()}
 NAMES = {COMMAND: "COMMAND", STATE: "STATE", HELLO: "HELLO", WELCOME: "WELCOME"}
@@ -54,7 +59,7 @@ _KNOWN_FLAGS = WATCHDOG | TRAVEL_LIMIT | EMERGENCY_STOP | RATES_VALID
 
 # the kinds of ProtocolError, by which receivers count what they drop
 MALFORMED = "malformed"          # size, magic, type, reserved bits or a non-finite value
-OLD_VERSION = "old_version"      # a version 1 datagram
+OLD_VERSION = "old_version"      # a version 1 or 2 datagram
 OTHER_SESSION = "other_session"  # a session that is not (or no longer) the receiver's
 BAD_MAC = "bad_mac"              # the MAC does not match: another key, a forgery, or corruption
 
@@ -90,18 +95,23 @@ class State(NamedTuple):
 
 
 class Hello(NamedTuple):
-    """The bridge's opening of a session: its random nonce (16 bytes)."""
+    """The bridge's opening of a session: its random nonce (16 bytes), and its patience [s]: how
+    long it tries one step before it gives up, (retries + 1) x timeout."""
 
     nonce: bytes
+    patience: float = 0.2  # the bridge FMU's defaults: 4 attempts of 50 ms
 
 
 class Welcome(NamedTuple):
     """The testbed's answer to a HELLO: the session number it chose (not 0), the bridge's nonce
-    repeated, its own random nonce."""
+    repeated, its own random nonce, the name its owner gave the rig (at most RIG_SIZE bytes of
+    UTF-8, no NUL; "" for none), and the idle limit [s] after which the session ends."""
 
     session: int
     bridge_nonce: bytes
     testbed_nonce: bytes
+    rig: str
+    idle: float
 
 
 class Authenticator:
@@ -152,12 +162,22 @@ def _encode(auth, kind, session, sequence, *body):
 
 def encode_hello(auth, hello):
     """A HELLO, MACed with the pre-shared key's authenticator; session and sequence 0."""
-    return _encode(auth, HELLO, 0, 0, hello.nonce)
+    return _encode(auth, HELLO, 0, 0, hello.nonce, hello.patience)
 
 
 def encode_welcome(auth, welcome):
     """A WELCOME, MACed with the pre-shared key's authenticator; sequence 0."""
-    return _encode(auth, WELCOME, welcome.session, 0, welcome.bridge_nonce, welcome.testbed_nonce)
+    return _encode(auth, WELCOME, welcome.session, 0, welcome.bridge_nonce, welcome.testbed_nonce,
+                   rig_bytes(welcome.rig), welcome.idle)
+
+
+def rig_bytes(rig):
+    """A rig's name as a WELCOME carries it; ValueError for one that does not fit."""
+    data = rig.encode("utf-8")
+    if len(data) > RIG_SIZE or b"\0" in data:
+        raise ValueError(f"a rig's name is at most {RIG_SIZE} bytes of UTF-8 without NUL; {rig!r} is "
+                         f"{len(data)} bytes" + (" with a NUL" if b"\0" in data else ""))
+    return data
 
 
 def encode_command(session, command):
@@ -180,9 +200,9 @@ def header(data):
     if magic != MAGIC:
         raise ProtocolError(f"magic 0x{magic:08x}, expected 0x{MAGIC:08x}")
     if version != VERSION:
-        if version == 1:
-            raise ProtocolError("protocol version 1, which is no longer spoken: this end speaks only version 2 "
-                                "(authenticated, docs/testbed-protocol.md); update the other end", OLD_VERSION)
+        if version in (1, 2):
+            raise ProtocolError(f"protocol version {version}, which is no longer spoken: this end speaks only "
+                                f"version {VERSION} (docs/testbed-protocol.md); update the other end", OLD_VERSION)
         raise ProtocolError(f"protocol version {version}, expected {VERSION}")
     if kind not in _BODIES:
         raise ProtocolError(f"message type {kind}, expected one of {sorted(_BODIES)}")
@@ -212,11 +232,20 @@ def decode(data, expected, auth, session=0, parsed=None):
     if kind in (HELLO, WELCOME) and sequence:
         raise ProtocolError(f"a {NAMES[kind]} of sequence {sequence}, not 0")
     if kind == HELLO:
+        _check_duration("a HELLO's patience", fields[1])
         return Hello(*fields)
     if kind == WELCOME:
         if number == 0:
             raise ProtocolError("a WELCOME of session 0, which no session has")
-        return Welcome(number, *fields)
+        _check_duration("a WELCOME's idle limit", fields[3])
+        name = fields[2].rstrip(b"\0")
+        try:
+            rig = name.decode("utf-8") if b"\0" not in name else None
+        except UnicodeDecodeError:
+            rig = None
+        if rig is None:
+            raise ProtocolError(f"a WELCOME's rig name {fields[2]!r} is not UTF-8 padded with NUL bytes")
+        return Welcome(number, fields[0], fields[1], rig, fields[3])
     values = fields if kind == COMMAND else fields[:5]
     if not all(map(math.isfinite, values)):
         raise ProtocolError(f"non-finite value in {values}")
@@ -226,3 +255,8 @@ def decode(data, expected, auth, session=0, parsed=None):
     if flags & ~_KNOWN_FLAGS or reserved:
         raise ProtocolError(f"unknown flags 0x{flags:x}" if flags & ~_KNOWN_FLAGS else f"reserved field {reserved}, not 0")
     return State(sequence, *values, flags)
+
+
+def _check_duration(what, seconds):
+    if not (math.isfinite(seconds) and 0.0 < seconds <= MAX_PATIENCE):
+        raise ProtocolError(f"{what} {seconds!r} s, expected a time in (0, {MAX_PATIENCE:g}] s")

@@ -43,8 +43,8 @@ def python_example():
     session = protocol.Session(number, protocol.Authenticator(session_key))
     return {
         "key": key,
-        "hello": protocol.encode_hello(auth, protocol.Hello(bridge_nonce)),
-        "welcome": protocol.encode_welcome(auth, protocol.Welcome(number, bridge_nonce, testbed_nonce)),
+        "hello": protocol.encode_hello(auth, protocol.Hello(bridge_nonce, 0.2)),
+        "welcome": protocol.encode_welcome(auth, protocol.Welcome(number, bridge_nonce, testbed_nonce, "lab rig 1", 0.4)),
         "session_key": session_key,
         "command": protocol.encode_command(session, protocol.Command(1, 0.005, 2.5)),
         "state": protocol.encode_state(session, protocol.State(1, 0.005, 0.0001, -0.0017453292519943296, 0.0, 0.0)),
@@ -202,7 +202,8 @@ def drop_one_of_each_kind(address):
         struct.pack("<IHHIdd", 0x59525243, 1, 1, 1, 0.005, 2.5),  # a version 1 COMMAND
         b"CRR",  # shorter than a header
         protocol.encode_state(session, protocol.State(1, 0.0, 0.0, 0.0, 0.0, 0.0)),  # a testbed takes no STATE
-        bridge.auth.seal(struct.pack("<IHHIQ", protocol.MAGIC, 2, protocol.HELLO, 0, 5) + os.urandom(16)),  # sequence 5
+        bridge.auth.seal(struct.pack("<IHHIQ16sd", protocol.MAGIC, protocol.VERSION, protocol.HELLO, 0, 5, os.urandom(16),
+                                     0.2)),  # sequence 5
         protocol.encode_command(protocol.Session(session.number ^ 1, session.auth), protocol.Command(9, 0.01, 1.0)),
         protocol.encode_command(forger, protocol.Command(9, 0.01, 1.0)),
         acted_on,  # again
@@ -224,7 +225,7 @@ def test_each_kind_of_drop_is_counted_as_the_python_receiver_counts_it(c_testbed
                "handshakes": 2}
     assert {name: testbed.counters[name] for name in counted} == counted
     assert {name: emulator.counters[name] for name in counted} == counted
-    assert "this end speaks only version 2" in testbed.stderr
+    assert "this end speaks only version 3" in testbed.stderr
     for name in DROPS[:2] + DROPS[3:]:
         assert testbed.stderr.count(f"({name}): ") == 1  # the first of each kind, only
 

@@ -23,7 +23,7 @@ from conftest import no_ipv6_loopback
 
 @pytest.fixture
 def serve(start_emulator):
-    """An emulator, and a bridge's link to it in a session (protocol version 2, no key: loopback)."""
+    """An emulator, and a bridge's link to it in a session (protocol version 3, no key: loopback)."""
     links = []
 
     def start(**kwargs):

@@ -91,6 +91,8 @@ def work(tmp_path_factory):
 
 
 text = st.text(st.characters(exclude_categories=("Cs",)), max_size=12)  # encodable: no lone surrogates
+#: a rig's name a WELCOME can carry: UTF-8 without NUL, at most 32 bytes (8 characters of at most 4)
+RIG_NAMES = st.text(st.characters(exclude_categories=("Cs",), exclude_characters="\x00"), max_size=8)
 
 
 @st.composite
@@ -865,7 +867,7 @@ def test_inputs_found_by_fuzzing_are_refused(work, reader, content):
 # --- testbed datagrams -----------------------------------------------------------------------
 # the layout of docs/testbed-protocol.md, written here independently of protocol.py
 MAGIC = 0x59525243
-SIZES = {COMMAND: 52, STATE: 84, HELLO: 52, WELCOME: 68}
+SIZES = {COMMAND: 52, STATE: 84, HELLO: 60, WELCOME: 108}
 KEY, NUMBER = bytes(range(32)), 0x12345678
 SESSION = Session(NUMBER, Authenticator(KEY))
 u16, u32, u64 = st.integers(0, 2 ** 16 - 1), st.integers(0, 2 ** 32 - 1), st.integers(0, 2 ** 64 - 1)
@@ -889,7 +891,7 @@ def what_the_bytes_say(data, expected):
     magic, version, kind, number, sequence = struct.unpack_from("<IHHIQ", data)
     if magic != MAGIC:
         return None, "magic"
-    if version != 2:
+    if version != 3:
         return None, "protocol version"
     if kind not in SIZES:
         return None, "message type"
@@ -903,10 +905,22 @@ def what_the_bytes_say(data, expected):
         return None, "MAC"
     if kind in (HELLO, WELCOME) and sequence:
         return None, "not 0"
+    duration = lambda seconds: math.isfinite(seconds) and 0.0 < seconds <= 1e4  # noqa: E731
     if kind == HELLO:
-        return (data[20:36],), None
+        patience, = struct.unpack_from("<d", data, 36)
+        return ((data[20:36], patience), None) if duration(patience) else (None, "patience")
     if kind == WELCOME:
-        return ((number, data[20:36], data[36:52]), None) if number else (None, "session 0")
+        idle, = struct.unpack_from("<d", data, 84)
+        rig = data[52:84].rstrip(b"\0")
+        if not number:
+            return None, "session 0"
+        if not duration(idle):
+            return None, "idle limit"
+        try:
+            name = rig.decode("utf-8")
+        except UnicodeDecodeError:
+            return None, "rig name"
+        return ((number, data[20:36], data[36:52], name, idle), None) if "\0" not in name else (None, "rig name")
     values = struct.unpack_from("<2d" if kind == COMMAND else "<5d", data, 20)
     if not all(map(math.isfinite, values)):
         return None, "non-finite"
@@ -950,10 +964,14 @@ def datagrams(draw):
     kind = draw(st.sampled_from(sorted(SIZES)))
     wild = draw(st.sets(st.sampled_from(FIELDS), max_size=3))
     number = draw(u32) if "session" in wild else (0 if kind == HELLO else NUMBER)
-    header = struct.pack("<IHHIQ", draw(u32) if "magic" in wild else MAGIC, draw(u16) if "version" in wild else 2,
+    header = struct.pack("<IHHIQ", draw(u32) if "magic" in wild else MAGIC, draw(u16) if "version" in wild else 3,
                          draw(u16) if "type" in wild else kind, number, draw(u64))
     if kind in (HELLO, WELCOME):
         body = draw(st.binary(min_size=16 * (kind - 2), max_size=16 * (kind - 2)))
+        if kind == WELCOME:
+            body += (draw(st.binary(min_size=32, max_size=32)) if "values" in wild
+                     else draw(RIG_NAMES).encode().ljust(32, b"\0"))
+        body += struct.pack("<d", draw(any_float if "values" in wild else st.floats(1e-4, 1e4)))
     else:
         values = [draw(any_float if "values" in wild else finite) for _ in range(2 if kind == COMMAND else 5)]
         body = struct.pack(f"<{len(values)}d", *values)
@@ -979,10 +997,11 @@ def _valid(draw, kind):
         return protocol.encode_state(SESSION, draw(st.builds(State, u64, finite, finite, finite, finite, finite,
                                                              st.integers(0, 15))))
     nonce = st.binary(min_size=16, max_size=16)
+    patience = st.floats(1e-4, protocol.MAX_PATIENCE)
     if kind == HELLO:
-        return protocol.encode_hello(SESSION.auth, protocol.Hello(draw(nonce)))
+        return protocol.encode_hello(SESSION.auth, protocol.Hello(draw(nonce), draw(patience)))
     return protocol.encode_welcome(SESSION.auth, protocol.Welcome(draw(st.integers(1, 2 ** 32 - 1)), draw(nonce),
-                                                                  draw(nonce)))
+                                                                  draw(nonce), draw(RIG_NAMES), draw(patience)))
 
 
 @st.composite
@@ -1036,7 +1055,7 @@ def _mutated(rng, data):
 
 def test_the_testbeds_receiver_acts_on_no_random_or_mutated_datagram():
     rng = random.Random(31)
-    receiver = Receiver(KEY)
+    receiver = Receiver(KEY, clock=lambda: 0.0)  # the fuzzing takes seconds: no session ends meanwhile
     bridge = Authenticator(KEY)
     welcome = receiver.handle(protocol.encode_hello(bridge, protocol.Hello(b"h" * 16)), SENDER)[1]
     session = Session.derive(KEY, protocol.decode(welcome, WELCOME, bridge))

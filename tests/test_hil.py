@@ -185,3 +185,15 @@ def test_the_bridge_refuses_a_testbed_off_loopback_without_a_key(tmp_path):
     with pytest.raises(RunFailed, match="the bridge does not talk to 10.255.255.254 without a key: it is not a "
                                         "loopback address"):
         runner.run(system, tmp_path, plot=False)
+
+
+def test_the_bridge_fmu_refuses_a_testbed_of_another_rig_by_name(emulator, tmp_path):
+    """The FMU's rig parameter: a testbed that names another rig fails the initialization, saying
+    which rig answered; the rig it names runs."""
+    server = emulator(rig="lab rig 2")
+    system = _system(server.address[1], stop_time=0.5)
+    system.components["plant"].parameters.update(rig="lab rig 1", timeout=1.0)
+    with pytest.raises(RunFailed, match="is the rig 'lab rig 2', not 'lab rig 1' as the bridge's rig parameter says"):
+        runner.run(system, tmp_path / "other", plot=False)
+    system.components["plant"].parameters["rig"] = "lab rig 2"
+    assert runner.run(system, tmp_path / "named", plot=False)["x_f"] > 0.0

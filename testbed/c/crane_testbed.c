@@ -58,6 +58,7 @@ static const struct hardware_option options[] = {
     {"--clock", "lockstep|realtime", "realtime (default), or lockstep: the crane moves to each command's time"},
     {"--key", "FILE", "the pre-shared key file (crane-testbed keygen FILE); none: the all-zero key, loopback only"},
     {"--peer", "HOST:PORT", "serve only datagrams from this address, a name resolved as --host is ([::1]:PORT for IPv6; default: any)"},
+    {"--rig", "NAME", "the rig's name, which every WELCOME carries and a bridge may require (at most 32 bytes of UTF-8; default none)"},
     {"--watchdog", "S", "drive force zero after S seconds without a valid command (default 0.05)"},
     {"--force-limit", "N", "the most force the drive delivers [N] (default 1000)"},
     {"--travel", "MIN:MAX", "travel limits [m]: no force pushing the cart beyond them (default: none)"},
@@ -68,7 +69,7 @@ static const struct hardware_option options[] = {
     {NULL, NULL, NULL}};
 
 struct settings {
-    const char *host, *port, *key_file, *peer;
+    const char *host, *port, *key_file, *peer, *rig;
     int lockstep, priority, lock_memory;
     long cpu; /* -1: not pinned */
     double watchdog, force_limit;
@@ -258,7 +259,7 @@ static void help(void) {
 
 static void parse(int argc, char **argv, struct settings *s) {
     char error[512];
-    *s = (struct settings){"127.0.0.1", "47800", NULL, NULL, 0, 0, 0, -1, 0.05, 1000.0, 0, 0.0, 0.0};
+    *s = (struct settings){"127.0.0.1", "47800", NULL, NULL, "", 0, 0, 0, -1, 0.05, 1000.0, 0, 0.0, 0.0};
     for (int i = 1; i < argc; i++) {
         const char *name = argv[i], *value = NULL;
         const struct hardware_option *own = find(options, name), *option = own ? own : find(hardware_options, name);
@@ -284,6 +285,10 @@ static void parse(int argc, char **argv, struct settings *s) {
             s->lockstep = strcmp(value, "lockstep") == 0;
         } else if (strcmp(name, "--key") == 0) {
             s->key_file = value;
+        } else if (strcmp(name, "--rig") == 0) {
+            if (!protocol_rig_fits(value))
+                refuse("--rig '%s': a rig's name is at most %d bytes of UTF-8", value, PROTOCOL_RIG_SIZE);
+            s->rig = value;
         } else if (strcmp(name, "--peer") == 0) {
             const char *colon = strrchr(value, ':');
             if (!colon || colon == value || !integer(colon + 1, 0, 65535, &n))
@@ -494,7 +499,8 @@ static void *network(void *unused) {
         struct protocol_state answer;
         const ssize_t size = recvfrom(testbed.socket, data, sizeof data, 0, (struct sockaddr *)&from, &from_size);
         if (size < 0 || woken) continue; /* EINTR, or the ICMP error of an earlier answer: keep serving */
-        switch (receiver_receive(&testbed.receiver, data, (size_t)size, (struct sockaddr *)&from, from_size, &result)) {
+        switch (receiver_receive(&testbed.receiver, data, (size_t)size, (struct sockaddr *)&from, from_size, monotonic(),
+                                 &result)) {
         case RECEIVER_WELCOME:
             send_to(result.welcome, sizeof result.welcome, (struct sockaddr *)&from, from_size);
             break;
@@ -678,7 +684,8 @@ int main(int argc, char **argv) {
                "ends and name it (docs/testbed-protocol.md, \"Keys\")", host);
     }
     if (s->peer) peer_size = resolve_peer(s->peer, bound->ai_family, &peer);
-    if (!receiver_init(&testbed.receiver, key, s->peer ? (struct sockaddr *)&peer : NULL, peer_size, note_line)) {
+    if (!receiver_init(&testbed.receiver, key, s->peer ? (struct sockaddr *)&peer : NULL, peer_size, s->rig,
+                       note_line)) {
         char reason[256] = "no error reported";
         if (ERR_peek_last_error()) ERR_error_string_n(ERR_peek_last_error(), reason, sizeof reason);
         fail("libcrypto cannot prepare HMAC-SHA256 with the key (%s): the testbed needs OpenSSL 3's default "
@@ -753,11 +760,12 @@ int main(int argc, char **argv) {
         const struct receiver *r = &testbed.receiver;
         const struct counters *c = &testbed.counters;
         printf(NAME ": stopped; {\"answered\": %" PRIu64 ", \"repeated\": %" PRIu64 ", \"handshakes\": %" PRIu64
+               ", \"ended\": %" PRIu64
                ", \"malformed\": %" PRIu64 ", \"old_version\": %" PRIu64 ", \"foreign\": %" PRIu64
                ", \"other_session\": %" PRIu64 ", \"bad_mac\": %" PRIu64 ", \"stale\": %" PRIu64
                ", \"watchdog_trips\": %" PRIu64 ", \"clipped\": %" PRIu64 ", \"travel_limit\": %" PRIu64
                ", \"emergency_stops\": %" PRIu64 "}\n",
-               testbed.answered, c->repeated, r->handshakes, r->dropped[PROTOCOL_MALFORMED],
+               testbed.answered, c->repeated, r->handshakes, r->ended, r->dropped[PROTOCOL_MALFORMED],
                r->dropped[PROTOCOL_OLD_VERSION], r->dropped[PROTOCOL_FOREIGN], r->dropped[PROTOCOL_OTHER_SESSION],
                r->dropped[PROTOCOL_BAD_MAC], r->dropped[PROTOCOL_STALE], c->watchdog_trips, c->clipped,
                c->travel_limit, c->emergency_stops);

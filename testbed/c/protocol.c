@@ -16,7 +16,7 @@
 
 enum { DIGEST_SIZE = 32 }; /* [bytes] of HMAC-SHA256 */
 
-static const char SESSION_LABEL[] = "CRRY v2 session key"; /* its 19 bytes, not the terminator */
+static const char SESSION_LABEL[] = "CRRY v3 session key"; /* its 19 bytes, not the terminator */
 
 const char *protocol_verdict_name(enum protocol_verdict verdict) {
     static const char *const names[PROTOCOL_VERDICTS] = {"valid", "malformed", "old_version", "foreign",
@@ -88,9 +88,10 @@ enum protocol_fault protocol_read_header(const uint8_t *data, size_t size, struc
     header->session = get_u32(data + 8);
     header->sequence = get_u64(data + 12);
     if (header->magic != PROTOCOL_MAGIC) return PROTOCOL_BAD_MAGIC;
-    /* the version before the type and the size, so that a version 1 datagram (of other sizes) is
-     * recognised as one */
-    if (header->version != PROTOCOL_VERSION) return header->version == 1 ? PROTOCOL_VERSION_1 : PROTOCOL_BAD_VERSION;
+    /* the version before the type and the size, so that an old version's datagram (of other sizes)
+     * is recognised as one */
+    if (header->version != PROTOCOL_VERSION)
+        return header->version == 1 || header->version == 2 ? PROTOCOL_OLD : PROTOCOL_BAD_VERSION;
     if (!protocol_size(header->type)) return PROTOCOL_BAD_TYPE;
     if (size != protocol_size(header->type)) return PROTOCOL_BAD_SIZE;
     return PROTOCOL_HEADER_OK;
@@ -109,9 +110,9 @@ void protocol_describe_fault(enum protocol_fault fault, const struct protocol_he
         snprintf(text, text_size, "magic 0x%08lx, expected 0x%08lx", (unsigned long)header->magic,
                  (unsigned long)PROTOCOL_MAGIC);
         break;
-    case PROTOCOL_VERSION_1:
-        snprintf(text, text_size, "protocol version 1, which is no longer spoken: this end speaks only version 2 "
-                                  "(authenticated, docs/testbed-protocol.md); update the other end");
+    case PROTOCOL_OLD:
+        snprintf(text, text_size, "protocol version %u, which is no longer spoken: this end speaks only version %d "
+                 "(docs/testbed-protocol.md); update the other end", (unsigned)header->version, PROTOCOL_VERSION);
         break;
     case PROTOCOL_BAD_VERSION:
         snprintf(text, text_size, "protocol version %u, expected %d", (unsigned)header->version, PROTOCOL_VERSION);
@@ -199,19 +200,48 @@ static size_t seal(const struct protocol_key *key, uint8_t *out, size_t size) {
     return protocol_mac(key, out, size - PROTOCOL_MAC_SIZE, out + size - PROTOCOL_MAC_SIZE) ? size : 0;
 }
 
-size_t protocol_encode_hello(const struct protocol_key *key, const uint8_t nonce[PROTOCOL_NONCE_SIZE],
+size_t protocol_encode_hello(const struct protocol_key *key, const uint8_t nonce[PROTOCOL_NONCE_SIZE], double patience,
                              uint8_t out[PROTOCOL_HELLO_SIZE]) {
     put_header(out, PROTOCOL_HELLO, 0, 0);
     memcpy(out + 20, nonce, PROTOCOL_NONCE_SIZE);
+    put_f64(out + 36, patience);
     return seal(key, out, PROTOCOL_HELLO_SIZE);
+}
+
+/* whether the n bytes at text are UTF-8 (no overlong forms, surrogates or code points past U+10FFFF) */
+static int utf8(const uint8_t *text, size_t n) {
+    for (size_t i = 0; i < n;) {
+        const uint8_t c = text[i];
+        const size_t more = c < 0x80 ? 0 : (c & 0xe0) == 0xc0 ? 1 : (c & 0xf0) == 0xe0 ? 2 : (c & 0xf8) == 0xf0 ? 3 : 9;
+        if (more == 9 || more >= n - i) return 0; /* not a lead byte, or cut short */
+        uint32_t point = more == 0 ? c : c & (0x3f >> more);
+        for (size_t k = 1; k <= more; k++) {
+            if ((text[i + k] & 0xc0) != 0x80) return 0;
+            point = point << 6 | (text[i + k] & 0x3f);
+        }
+        static const uint32_t least[] = {0, 0x80, 0x800, 0x10000};
+        if (point < least[more] || point > 0x10ffff || (point >= 0xd800 && point <= 0xdfff)) return 0;
+        i += more + 1;
+    }
+    return 1;
+}
+
+int protocol_rig_fits(const char *rig) {
+    const size_t n = strlen(rig);
+    return n <= PROTOCOL_RIG_SIZE && utf8((const uint8_t *)rig, n);
 }
 
 size_t protocol_encode_welcome(const struct protocol_key *key, uint32_t session,
                                const uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
-                               const uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE], uint8_t out[PROTOCOL_WELCOME_SIZE]) {
+                               const uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE], const char *rig, double idle,
+                               uint8_t out[PROTOCOL_WELCOME_SIZE]) {
+    if (!protocol_rig_fits(rig)) return 0;
     put_header(out, PROTOCOL_WELCOME, session, 0);
     memcpy(out + 20, bridge_nonce, PROTOCOL_NONCE_SIZE);
     memcpy(out + 36, testbed_nonce, PROTOCOL_NONCE_SIZE);
+    memset(out + 52, 0, PROTOCOL_RIG_SIZE);
+    memcpy(out + 52, rig, strlen(rig));
+    put_f64(out + 84, idle);
     return seal(key, out, PROTOCOL_WELCOME_SIZE);
 }
 
@@ -241,27 +271,33 @@ size_t protocol_encode_state(const struct protocol_key *session_key, uint32_t se
 static enum protocol_verdict check(const struct protocol_key *key, unsigned expected, int check_session,
                                    uint32_t session, const uint8_t *data, size_t size, struct protocol_header *header) {
     const enum protocol_fault fault = protocol_read_header(data, size, header);
-    if (fault != PROTOCOL_HEADER_OK) return fault == PROTOCOL_VERSION_1 ? PROTOCOL_OLD_VERSION : PROTOCOL_MALFORMED;
+    if (fault != PROTOCOL_HEADER_OK) return fault == PROTOCOL_OLD ? PROTOCOL_OLD_VERSION : PROTOCOL_MALFORMED;
     if (header->type != expected) return PROTOCOL_MALFORMED;
     if (check_session && header->session != session) return PROTOCOL_OTHER_SESSION;
     if (!protocol_verifies(key, data, size)) return PROTOCOL_BAD_MAC;
     return PROTOCOL_VALID;
 }
 
+static int duration(double seconds) {
+    return isfinite(seconds) && seconds > 0.0 && seconds <= PROTOCOL_MAX_PATIENCE;
+}
+
 enum protocol_verdict protocol_decode_hello(const struct protocol_key *key, const uint8_t *data, size_t size,
-                                            uint8_t nonce[PROTOCOL_NONCE_SIZE]) {
+                                            uint8_t nonce[PROTOCOL_NONCE_SIZE], double *patience) {
     struct protocol_header header;
     const enum protocol_verdict verdict = check(key, PROTOCOL_HELLO, 1, 0, data, size, &header);
     if (verdict != PROTOCOL_VALID) return verdict;
     if (header.sequence != 0) return PROTOCOL_MALFORMED;
     memcpy(nonce, data + 20, PROTOCOL_NONCE_SIZE);
-    return PROTOCOL_VALID;
+    *patience = get_f64(data + 36);
+    return duration(*patience) ? PROTOCOL_VALID : PROTOCOL_MALFORMED;
 }
 
 enum protocol_verdict protocol_decode_welcome(const struct protocol_key *key, const uint8_t *data,
                                               size_t size, uint32_t *session,
                                               uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
-                                              uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE]) {
+                                              uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE],
+                                              char rig[PROTOCOL_RIG_SIZE + 1], double *idle) {
     struct protocol_header header;
     const enum protocol_verdict verdict = check(key, PROTOCOL_WELCOME, 0, 0, data, size, &header);
     if (verdict != PROTOCOL_VALID) return verdict;
@@ -269,7 +305,13 @@ enum protocol_verdict protocol_decode_welcome(const struct protocol_key *key, co
     *session = header.session;
     memcpy(bridge_nonce, data + 20, PROTOCOL_NONCE_SIZE);
     memcpy(testbed_nonce, data + 36, PROTOCOL_NONCE_SIZE);
-    return PROTOCOL_VALID;
+    size_t n = PROTOCOL_RIG_SIZE;
+    while (n > 0 && data[52 + n - 1] == 0) n--;
+    memcpy(rig, data + 52, n);
+    rig[n] = 0;
+    *idle = get_f64(data + 84);
+    return memchr(rig, 0, n) == NULL && utf8((const uint8_t *)rig, n) && duration(*idle) ? PROTOCOL_VALID
+                                                                                           : PROTOCOL_MALFORMED;
 }
 
 enum protocol_verdict protocol_decode_command(const struct protocol_key *session_key, uint32_t session,

@@ -1,5 +1,5 @@
 /*
- * The testbed protocol, version 2 (docs/testbed-protocol.md): the four messages, their MAC and
+ * The testbed protocol, version 3 (docs/testbed-protocol.md): the four messages, their MAC and
  * the session key. Every field is serialised byte by byte, little-endian, so that the layout is
  * the same on a host of any byte order. The same as testbed/protocol.py, to the byte.
  */
@@ -12,7 +12,8 @@
 #include <openssl/types.h> /* EVP_MAC_CTX: OpenSSL 3 */
 
 #define PROTOCOL_MAGIC 0x59525243u /* the bytes "CRRY" */
-#define PROTOCOL_VERSION 2
+#define PROTOCOL_VERSION 3
+#define PROTOCOL_MAX_PATIENCE 1e4 /* [s] the longest patience of a HELLO and idle limit of a WELCOME */
 
 enum { PROTOCOL_COMMAND = 1, PROTOCOL_STATE = 2, PROTOCOL_HELLO = 3, PROTOCOL_WELCOME = 4 };
 
@@ -20,11 +21,12 @@ enum {
     PROTOCOL_KEY_SIZE = 32,   /* [bytes] the pre-shared key and a session key */
     PROTOCOL_NONCE_SIZE = 16, /* [bytes] each side's handshake nonce */
     PROTOCOL_MAC_SIZE = 16,   /* [bytes] HMAC-SHA256 truncated to its first 128 bits */
+    PROTOCOL_RIG_SIZE = 32,   /* [bytes] a rig's name in a WELCOME: UTF-8, padded with NUL bytes */
     PROTOCOL_HEADER_SIZE = 20,
     PROTOCOL_COMMAND_SIZE = 52,
     PROTOCOL_STATE_SIZE = 84,
-    PROTOCOL_HELLO_SIZE = 52,
-    PROTOCOL_WELCOME_SIZE = 68
+    PROTOCOL_HELLO_SIZE = 60,
+    PROTOCOL_WELCOME_SIZE = 108
 };
 
 /* the flags of a STATE */
@@ -63,7 +65,7 @@ enum protocol_fault {
     PROTOCOL_HEADER_OK,
     PROTOCOL_SHORT,       /* fewer bytes than a header */
     PROTOCOL_BAD_MAGIC,
-    PROTOCOL_VERSION_1,   /* counted as old_version, all others as malformed */
+    PROTOCOL_OLD,         /* version 1 or 2: counted as old_version, all others as malformed */
     PROTOCOL_BAD_VERSION,
     PROTOCOL_BAD_TYPE,
     PROTOCOL_BAD_SIZE     /* not the size of its type */
@@ -123,7 +125,7 @@ int protocol_mac(const struct protocol_key *key, const uint8_t *data, size_t siz
  * time; 0 also when libcrypto fails */
 int protocol_verifies(const struct protocol_key *key, const uint8_t *datagram, size_t size);
 
-/* K_S = HMAC-SHA256(key, "CRRY v2 session key" | bridge nonce | testbed nonce | session, uint32 LE),
+/* K_S = HMAC-SHA256(key, "CRRY v3 session key" | bridge nonce | testbed nonce | session, uint32 LE),
  * its bytes (for protocol_key_init); 0 when libcrypto fails */
 int protocol_session_key(const struct protocol_key *key, const uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
                          const uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE], uint32_t session,
@@ -132,11 +134,16 @@ int protocol_session_key(const struct protocol_key *key, const uint8_t bridge_no
 /* The encoders write the whole datagram, MAC included, into out (the message's size) and return
  * its size, or 0 when libcrypto fails. A HELLO and a WELCOME are MACed with the pre-shared key,
  * a COMMAND and a STATE with the session's key. */
-size_t protocol_encode_hello(const struct protocol_key *key, const uint8_t nonce[PROTOCOL_NONCE_SIZE],
+size_t protocol_encode_hello(const struct protocol_key *key, const uint8_t nonce[PROTOCOL_NONCE_SIZE], double patience,
                              uint8_t out[PROTOCOL_HELLO_SIZE]);
+/* ``rig``: the rig's name, at most PROTOCOL_RIG_SIZE bytes (protocol_rig_fits) */
 size_t protocol_encode_welcome(const struct protocol_key *key, uint32_t session,
                                const uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
-                               const uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE], uint8_t out[PROTOCOL_WELCOME_SIZE]);
+                               const uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE], const char *rig, double idle,
+                               uint8_t out[PROTOCOL_WELCOME_SIZE]);
+
+/* whether ``rig`` can be a WELCOME's rig name: at most PROTOCOL_RIG_SIZE bytes of UTF-8 */
+int protocol_rig_fits(const char *rig);
 size_t protocol_encode_command(const struct protocol_key *session_key, uint32_t session,
                                const struct protocol_command *command, uint8_t out[PROTOCOL_COMMAND_SIZE]);
 size_t protocol_encode_state(const struct protocol_key *session_key, uint32_t session,
@@ -146,13 +153,16 @@ size_t protocol_encode_state(const struct protocol_key *session_key, uint32_t se
  * then the values; they return PROTOCOL_VALID and fill in the message, or the first check's
  * verdict (PROTOCOL_BAD_MAC also when libcrypto fails: the datagram is dropped). Freshness (the
  * sequence, a nonce seen before) is the receiver's business. */
+/* a HELLO's patience [s] must be in (0, PROTOCOL_MAX_PATIENCE] */
 enum protocol_verdict protocol_decode_hello(const struct protocol_key *key, const uint8_t *data, size_t size,
-                                            uint8_t nonce[PROTOCOL_NONCE_SIZE]);
+                                            uint8_t nonce[PROTOCOL_NONCE_SIZE], double *patience);
 /* a HELLO's and a WELCOME's sequence must be 0; a WELCOME's session is its content, checked to be
- * not 0; both after the MAC */
+ * not 0, its idle limit as a HELLO's patience, its rig name UTF-8 padded with NUL bytes (into rig,
+ * terminated); all after the MAC */
 enum protocol_verdict protocol_decode_welcome(const struct protocol_key *key, const uint8_t *data, size_t size,
                                               uint32_t *session, uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
-                                              uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE]);
+                                              uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE],
+                                              char rig[PROTOCOL_RIG_SIZE + 1], double *idle);
 enum protocol_verdict protocol_decode_command(const struct protocol_key *session_key, uint32_t session,
                                               const uint8_t *data, size_t size, struct protocol_command *command);
 enum protocol_verdict protocol_decode_state(const struct protocol_key *session_key, uint32_t session,

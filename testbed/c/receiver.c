@@ -10,10 +10,12 @@
 #include <openssl/rand.h>
 
 int receiver_init(struct receiver *receiver, const uint8_t key[PROTOCOL_KEY_SIZE], const struct sockaddr *peer,
-                  socklen_t peer_size, receiver_log *log) {
+                  socklen_t peer_size, const char *rig, receiver_log *log) {
     int keyed;
     memset(receiver, 0, sizeof *receiver); /* the sessions' keys without a context */
     keyed = protocol_key_init(&receiver->key, key);
+    if (!protocol_rig_fits(rig)) keyed = 0;
+    else memcpy(receiver->rig, rig, strlen(rig) + 1);
     if (peer && peer_size <= sizeof receiver->peer) {
         receiver->has_peer = 1;
         memcpy(&receiver->peer, peer, peer_size);
@@ -25,13 +27,33 @@ int receiver_init(struct receiver *receiver, const uint8_t key[PROTOCOL_KEY_SIZE
     return keyed;
 }
 
-/* Gives up every pending session: keys freed, no bytes left. */
+/* Closes a session: its key freed, no bytes left. */
+static void close_session(struct receiver_session *session) {
+    protocol_key_free(&session->key);
+    OPENSSL_cleanse(session, sizeof *session);
+}
+
+/* Gives up every pending session. */
 static void give_up_pending(struct receiver *receiver) {
-    for (int i = 0; i < RECEIVER_PENDING; i++) {
-        protocol_key_free(&receiver->pending[i].key);
-        OPENSSL_cleanse(&receiver->pending[i], sizeof receiver->pending[i]);
-    }
+    for (int i = 0; i < RECEIVER_PENDING; i++) close_session(&receiver->pending[i]);
     receiver->next_pending = 0;
+}
+
+/* Ends the current session and gives up the pending ones that have been idle past their limit. */
+static void end_idle(struct receiver *receiver, double now) {
+    if (receiver->current.open && now - receiver->current.active > receiver->current.idle) {
+        if (receiver->log) {
+            char line[160];
+            snprintf(line, sizeof line, "session %lu ended: no command for %.3g s, its idle limit",
+                     (unsigned long)receiver->current.number, receiver->current.idle);
+            receiver->log(line);
+        }
+        close_session(&receiver->current);
+        receiver->ended++;
+    }
+    for (int i = 0; i < RECEIVER_PENDING; i++)
+        if (receiver->pending[i].open && now - receiver->pending[i].active > receiver->pending[i].idle)
+            close_session(&receiver->pending[i]);
 }
 
 void receiver_free(struct receiver *receiver) {
@@ -122,11 +144,12 @@ static void remember(struct receiver *receiver, const uint8_t nonce[PROTOCOL_NON
 
 static enum receiver_action hello(struct receiver *receiver, const uint8_t *data, size_t size,
                                   const struct protocol_header *header, const struct sockaddr *from,
-                                  socklen_t from_size, struct receiver_result *result) {
+                                  socklen_t from_size, double now, struct receiver_result *result) {
     uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE], testbed_nonce[PROTOCOL_NONCE_SIZE], number_bytes[4];
     uint8_t session_key[PROTOCOL_KEY_SIZE];
     struct receiver_session session;
-    const enum protocol_verdict verdict = protocol_decode_hello(&receiver->key, data, size, bridge_nonce);
+    double patience = 0.0;
+    const enum protocol_verdict verdict = protocol_decode_hello(&receiver->key, data, size, bridge_nonce, &patience);
     memset(&session, 0, sizeof session);
     session.open = 1;
     if (verdict == PROTOCOL_OTHER_SESSION) {
@@ -142,9 +165,14 @@ static enum receiver_action hello(struct receiver *receiver, const uint8_t *data
         return RECEIVER_NOTHING;
     }
     if (verdict != PROTOCOL_VALID) {
-        if (first(receiver, verdict))
-            say(receiver, verdict, from, from_size, "a HELLO of sequence %llu, not 0",
-                (unsigned long long)header->sequence);
+        if (first(receiver, verdict)) {
+            if (header->sequence != 0)
+                say(receiver, verdict, from, from_size, "a HELLO of sequence %llu, not 0",
+                    (unsigned long long)header->sequence);
+            else
+                say(receiver, verdict, from, from_size, "a HELLO's patience %g s, expected a time in (0, %g] s",
+                    patience, PROTOCOL_MAX_PATIENCE);
+        }
         return RECEIVER_NOTHING;
     }
     if (seen(receiver, bridge_nonce)) {
@@ -159,9 +187,13 @@ static enum receiver_action hello(struct receiver *receiver, const uint8_t *data
                          (uint32_t)number_bytes[2] << 16 | (uint32_t)number_bytes[3] << 24;
     } while (session.number == 0 || in_use(receiver, session.number));
     if (receiver->random(testbed_nonce, sizeof testbed_nonce) != 1) goto no_randomness;
+    session.idle = RECEIVER_IDLE_FACTOR * patience < PROTOCOL_MAX_PATIENCE ? RECEIVER_IDLE_FACTOR * patience
+                                                                           : PROTOCOL_MAX_PATIENCE;
+    session.active = now;
     if (!protocol_session_key(&receiver->key, bridge_nonce, testbed_nonce, session.number, session_key) ||
         !protocol_key_init(&session.key, session_key) ||
-        !protocol_encode_welcome(&receiver->key, session.number, bridge_nonce, testbed_nonce, result->welcome)) {
+        !protocol_encode_welcome(&receiver->key, session.number, bridge_nonce, testbed_nonce, receiver->rig,
+                                 session.idle, result->welcome)) {
         OPENSSL_cleanse(session_key, sizeof session_key);
         protocol_key_free(&session.key);
         if (receiver->log)
@@ -185,7 +217,7 @@ no_randomness:
 
 static enum receiver_action command(struct receiver *receiver, const uint8_t *data, size_t size,
                                     const struct protocol_header *header, const struct sockaddr *from,
-                                    socklen_t from_size, struct receiver_result *result) {
+                                    socklen_t from_size, double now, struct receiver_result *result) {
     struct receiver_session *session = NULL;
     struct protocol_command command;
     enum protocol_verdict verdict;
@@ -220,6 +252,7 @@ static enum receiver_action command(struct receiver *receiver, const uint8_t *da
         return RECEIVER_NOTHING;
     }
     session->last_sequence = command.sequence;
+    session->active = now;
     if (session != &receiver->current) { /* a pending one's first valid COMMAND: the bridge has the key; the old
                                             session ends, and the other pending ones are given up */
         protocol_key_free(&receiver->current.key);
@@ -235,12 +268,13 @@ static enum receiver_action command(struct receiver *receiver, const uint8_t *da
 }
 
 enum receiver_action receiver_receive(struct receiver *receiver, const uint8_t *data, size_t size,
-                                      const struct sockaddr *from, socklen_t from_size,
+                                      const struct sockaddr *from, socklen_t from_size, double now,
                                       struct receiver_result *result) {
     struct protocol_header header;
+    end_idle(receiver, now);
     const enum protocol_fault fault = protocol_read_header(data, size, &header);
     if (fault != PROTOCOL_HEADER_OK) {
-        const enum protocol_verdict verdict = fault == PROTOCOL_VERSION_1 ? PROTOCOL_OLD_VERSION : PROTOCOL_MALFORMED;
+        const enum protocol_verdict verdict = fault == PROTOCOL_OLD ? PROTOCOL_OLD_VERSION : PROTOCOL_MALFORMED;
         if (first(receiver, verdict)) {
             char text[200];
             protocol_describe_fault(fault, &header, size, text, sizeof text);
@@ -262,6 +296,6 @@ enum receiver_action receiver_receive(struct receiver *receiver, const uint8_t *
                 header.type == PROTOCOL_STATE ? "STATE" : "WELCOME");
         return RECEIVER_NOTHING;
     }
-    if (header.type == PROTOCOL_HELLO) return hello(receiver, data, size, &header, from, from_size, result);
-    return command(receiver, data, size, &header, from, from_size, result);
+    if (header.type == PROTOCOL_HELLO) return hello(receiver, data, size, &header, from, from_size, now, result);
+    return command(receiver, data, size, &header, from, from_size, now, result);
 }

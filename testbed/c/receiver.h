@@ -18,6 +18,9 @@ enum { RECEIVER_BUCKETS = 2 * RECEIVER_NONCES };   /* of the nonce lookup, a pow
  * reordered, between an honest bridge's HELLO and its first COMMAND takes a slot of its own (the
  * oldest when all are taken), not the bridge's */
 enum { RECEIVER_PENDING = 4 };
+/* a session ends when no COMMAND was acted on for this many times the bridge's patience (its
+ * HELLO's), as testbed/receiver.py's IDLE_FACTOR */
+#define RECEIVER_IDLE_FACTOR 2.0
 
 struct receiver_session {
     int open;
@@ -25,6 +28,8 @@ struct receiver_session {
     struct protocol_key key; /* K_S, the session's own: keyed when the session is created, freed when it is
                                 replaced; no context while not open */
     uint64_t last_sequence;  /* of the last COMMAND acted on; 0 before the first */
+    double idle;             /* [s] the session's idle limit, told in its WELCOME */
+    double active;           /* [s] on the caller's monotonic clock: the WELCOME, then the last COMMAND acted on */
 };
 
 /* Where a receiver says what it drops: a whole line, without its end (the program's queue, which
@@ -47,6 +52,8 @@ struct receiver {
     unsigned next_nonce, nonce_count;
     uint64_t dropped[PROTOCOL_VERDICTS]; /* by verdict; dropped[PROTOCOL_VALID] stays 0 */
     uint64_t handshakes;                 /* WELCOMEs given */
+    uint64_t ended;                      /* sessions ended by their idle limit */
+    char rig[PROTOCOL_RIG_SIZE + 1];     /* the rig's name, which every WELCOME carries */
     receiver_log *log;                   /* the first drop of each kind is said here; NULL: silent */
     int (*random)(unsigned char *buffer, int size); /* RAND_bytes; replaced by the worked example */
 };
@@ -66,18 +73,19 @@ struct receiver_result {
 };
 
 /* A receiver with the pre-shared key (all zero for none), no session, nothing seen; peer NULL
- * for none. Draws its randomness with RAND_bytes. 1, or 0 when libcrypto cannot prepare the key's
- * HMAC context (then it acts on no datagram: a HELLO's MAC cannot be checked). Either way
- * receiver_free frees it. */
+ * for none; rig the rig's name (protocol_rig_fits, checked by the caller; "" for none). Draws its
+ * randomness with RAND_bytes. 1, or 0 when libcrypto cannot prepare the key's HMAC context or the
+ * name does not fit (then it acts on no datagram). Either way receiver_free frees it. */
 int receiver_init(struct receiver *receiver, const uint8_t key[PROTOCOL_KEY_SIZE], const struct sockaddr *peer,
-                  socklen_t peer_size, receiver_log *log);
+                  socklen_t peer_size, const char *rig, receiver_log *log);
 
 /* Frees the keys' contexts (the pre-shared key's and the sessions') and wipes the keys. */
 void receiver_free(struct receiver *receiver);
 
-/* One datagram from the sender at from: what to do, with what in result. */
+/* One datagram from the sender at from, received at ``now`` [s] on a monotonic clock: what to do,
+ * with what in result. Sessions idle past their limit end first. */
 enum receiver_action receiver_receive(struct receiver *receiver, const uint8_t *data, size_t size,
-                                      const struct sockaddr *from, socklen_t from_size,
+                                      const struct sockaddr *from, socklen_t from_size, double now,
                                       struct receiver_result *result);
 
 /* "HOST:PORT" of a socket address, numeric, into text */

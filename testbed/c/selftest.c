@@ -22,6 +22,8 @@
 unsigned long long hardware_sim_drive_timeouts(void);
 
 #define SESSION 0x12345678u /* the worked example's */
+#define EXAMPLE_PATIENCE 0.2  /* [s] the worked example's bridge: 4 attempts of 50 ms */
+#define EXAMPLE_RIG "lab rig 1"
 
 static int failures;
 
@@ -73,13 +75,15 @@ static int example(void) {
     const struct protocol_state answered = {1, 0.005, 0.0001, -0.0017453292519943296, 0.0, 0.0, 0};
     struct protocol_state state_back;
     uint32_t session = 0;
+    double patience = 0.0, idle = 0.0;
+    char rig[PROTOCOL_RIG_SIZE + 1];
     for (int i = 0; i < PROTOCOL_KEY_SIZE; i++) key_bytes[i] = (uint8_t)i;
     for (int i = 0; i < PROTOCOL_NONCE_SIZE; i++) {
         bridge_nonce[i] = (uint8_t)(0xb0 + i);
         testbed_nonce[i] = (uint8_t)(0x70 + i);
     }
     if (!protocol_key_init(&key, key_bytes) ||
-        !receiver_init(&receiver, key_bytes, NULL, 0, NULL)) { /* silent: the stale drop below is expected */
+        !receiver_init(&receiver, key_bytes, NULL, 0, EXAMPLE_RIG, NULL)) { /* silent: the stale drop below is expected */
         fprintf(stderr, "testbed-selftest: FAILED: libcrypto cannot prepare HMAC-SHA256\n");
         protocol_key_free(&key);
         receiver_free(&receiver);
@@ -88,17 +92,20 @@ static int example(void) {
     receiver.random = example_random;
 
     print_hex("key", key.bytes, sizeof key.bytes);
-    expect(protocol_encode_hello(&key, bridge_nonce, hello) == sizeof hello, "encode the HELLO");
+    expect(protocol_encode_hello(&key, bridge_nonce, EXAMPLE_PATIENCE, hello) == sizeof hello, "encode the HELLO");
     print_hex("hello", hello, sizeof hello);
-    expect(protocol_decode_hello(&key, hello, sizeof hello, nonce_back) == PROTOCOL_VALID &&
-           memcmp(nonce_back, bridge_nonce, sizeof nonce_back) == 0, "decode the HELLO");
+    expect(protocol_decode_hello(&key, hello, sizeof hello, nonce_back, &patience) == PROTOCOL_VALID &&
+           memcmp(nonce_back, bridge_nonce, sizeof nonce_back) == 0 && patience == EXAMPLE_PATIENCE,
+           "decode the HELLO");
 
-    expect(receiver_receive(&receiver, hello, sizeof hello, (const struct sockaddr *)&from, sizeof from, &result) ==
-           RECEIVER_WELCOME, "the receiver answers the HELLO with a WELCOME");
+    expect(receiver_receive(&receiver, hello, sizeof hello, (const struct sockaddr *)&from, sizeof from, 0.0,
+                            &result) == RECEIVER_WELCOME, "the receiver answers the HELLO with a WELCOME");
     print_hex("welcome", result.welcome, sizeof result.welcome);
-    expect(protocol_decode_welcome(&key, result.welcome, sizeof result.welcome, &session, nonce_back, testbed_back) ==
-           PROTOCOL_VALID && session == SESSION && memcmp(nonce_back, bridge_nonce, sizeof nonce_back) == 0 &&
-           memcmp(testbed_back, testbed_nonce, sizeof testbed_back) == 0, "decode the WELCOME");
+    expect(protocol_decode_welcome(&key, result.welcome, sizeof result.welcome, &session, nonce_back, testbed_back,
+                                   rig, &idle) == PROTOCOL_VALID && session == SESSION &&
+           memcmp(nonce_back, bridge_nonce, sizeof nonce_back) == 0 &&
+           memcmp(testbed_back, testbed_nonce, sizeof testbed_back) == 0 && strcmp(rig, EXAMPLE_RIG) == 0 &&
+           idle == RECEIVER_IDLE_FACTOR * EXAMPLE_PATIENCE, "decode the WELCOME");
 
     expect(protocol_session_key(&key, bridge_nonce, testbed_nonce, SESSION, session_bytes) &&
            protocol_key_init(&session_key, session_bytes), "derive the session key");
@@ -109,13 +116,13 @@ static int example(void) {
 
     expect(protocol_encode_command(&session_key, SESSION, &sent, command) == sizeof command, "encode the COMMAND");
     print_hex("command", command, sizeof command);
-    expect(receiver_receive(&receiver, command, sizeof command, (const struct sockaddr *)&from, sizeof from,
+    expect(receiver_receive(&receiver, command, sizeof command, (const struct sockaddr *)&from, sizeof from, 0.01,
                             &result) == RECEIVER_COMMAND && result.command.sequence == sent.sequence &&
            result.command.time == sent.time && result.command.F_a == sent.F_a && result.session == SESSION &&
            result.session_key == &receiver.current.key && receiver.current.open &&
            receiver.current.number == SESSION && !receiver.pending[0].open && !receiver.pending[0].key.context,
            "the receiver acts on the COMMAND, and its session is the current one");
-    expect(receiver_receive(&receiver, command, sizeof command, (const struct sockaddr *)&from, sizeof from,
+    expect(receiver_receive(&receiver, command, sizeof command, (const struct sockaddr *)&from, sizeof from, 0.02,
                             &result) == RECEIVER_NOTHING && receiver.dropped[PROTOCOL_STALE] == 1,
            "the same COMMAND again is stale");
 
@@ -172,11 +179,13 @@ static int handshake(struct bridge *bridge, struct receiver *receiver) {
     uint8_t session_bytes[PROTOCOL_KEY_SIZE];
     random_bytes(nonce, sizeof nonce);
     protocol_key_free(&bridge->session_key); /* the session before, if any */
-    if (!protocol_encode_hello(&bridge->key, nonce, data) ||
-        receiver_receive(receiver, data, sizeof data, (const struct sockaddr *)&from, sizeof from, &result) !=
+    char rig[PROTOCOL_RIG_SIZE + 1];
+    double idle;
+    if (!protocol_encode_hello(&bridge->key, nonce, EXAMPLE_PATIENCE, data) ||
+        receiver_receive(receiver, data, sizeof data, (const struct sockaddr *)&from, sizeof from, 0.0, &result) !=
             RECEIVER_WELCOME ||
         protocol_decode_welcome(&bridge->key, result.welcome, sizeof result.welcome, &bridge->session, nonce,
-                                testbed_nonce) != PROTOCOL_VALID ||
+                                testbed_nonce, rig, &idle) != PROTOCOL_VALID ||
         !protocol_session_key(&bridge->key, nonce, testbed_nonce, bridge->session, session_bytes) ||
         !protocol_key_init(&bridge->session_key, session_bytes)) {
         fprintf(stderr, "testbed-selftest: FAILED: no handshake\n");
@@ -212,7 +221,7 @@ static int prepare(struct bridge *bridge, struct receiver *receiver, const uint8
     int ready;
     memset(bridge, 0, sizeof *bridge);
     ready = protocol_key_init(&bridge->key, key);
-    ready = receiver_init(receiver, key, NULL, 0, log) && ready;
+    ready = receiver_init(receiver, key, NULL, 0, "", log) && ready;
     if (ready) return 1;
     fprintf(stderr, "testbed-selftest: FAILED: libcrypto cannot prepare HMAC-SHA256\n");
     release(bridge, receiver);
@@ -234,7 +243,7 @@ static size_t valid_command(struct bridge *bridge, uint8_t *data) {
 static size_t valid_hello(const struct bridge *bridge, uint8_t *data) {
     uint8_t nonce[PROTOCOL_NONCE_SIZE];
     random_bytes(nonce, sizeof nonce);
-    return protocol_encode_hello(&bridge->key, nonce, data);
+    return protocol_encode_hello(&bridge->key, nonce, EXAMPLE_PATIENCE, data);
 }
 
 static void put_field(uint8_t *data, size_t offset, size_t width, uint64_t value) {
@@ -298,7 +307,7 @@ static int fuzz(long n) {
         return 1;
     }
     size = valid_command(&bridge, data);
-    if (receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, &result) !=
+    if (receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, 0.0, &result) !=
         RECEIVER_COMMAND) {
         fprintf(stderr, "testbed-selftest: FAILED: the session's first command was not acted on\n");
         release(&bridge, &receiver);
@@ -318,7 +327,7 @@ static int fuzz(long n) {
             size = below(161);
             random_bytes(data, size);
         }
-        acted_on += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, &result) !=
+        acted_on += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, 0.0, &result) !=
                     RECEIVER_NOTHING;
     }
     for (long i = 0; i < n; i++, total++) { /* valid datagrams, each mutated 1 to 4 times */
@@ -334,13 +343,13 @@ static int fuzz(long n) {
             mutate(data, &size, &bridge);
             done += size != before_size || memcmp(data, before, size) != 0; /* one that changed nothing is skipped */
         }
-        acted_on += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, &result) !=
+        acted_on += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, 0.0, &result) !=
                     RECEIVER_NOTHING;
     }
     for (int v = 1; v < PROTOCOL_VERDICTS; v++) dropped += receiver.dropped[v];
     for (int i = 0; i < 1000; i++) { /* and the receiver still acts on valid ones */
         size = valid_command(&bridge, data);
-        valid_acted_on += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from,
+        valid_acted_on += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, 0.0,
                                            &result) == RECEIVER_COMMAND && result.command.sequence == bridge.sequence;
     }
     printf("{");
@@ -375,12 +384,12 @@ static int sessions(long n) {
         if (!handshake(&bridge, &receiver)) break;
         if (end == 0) { /* taken up; the previous current session's COMMANDs are then refused */
             size_t size = valid_command(&bridge, data);
-            taken_up += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from,
+            taken_up += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, 0.0,
                                          &result) == RECEIVER_COMMAND && result.session == bridge.session &&
                         result.session_key == &receiver.current.key;
             if (previous.session_key.context) {
                 size = valid_command(&previous, data);
-                refused += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from,
+                refused += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, 0.0,
                                             &result) == RECEIVER_NOTHING;
             }
             protocol_key_free(&previous.session_key); /* the bridge of session i is the previous one now */
@@ -389,7 +398,7 @@ static int sessions(long n) {
             if (!protocol_key_init(&previous.session_key, bridge.session_key.bytes)) break;
         } else if (end == 2 && previous.session_key.context) { /* the current session goes on meanwhile */
             const size_t size = valid_command(&previous, data);
-            went_on += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from,
+            went_on += receiver_receive(&receiver, data, size, (const struct sockaddr *)&from, sizeof from, 0.0,
                                         &result) == RECEIVER_COMMAND && result.session == previous.session;
         }
     }
@@ -451,7 +460,7 @@ static int bench(long n) {
     start = seconds();
     for (long i = 0; i < n; i++)
         verified += receiver_receive(&receiver, data, PROTOCOL_COMMAND_SIZE, (const struct sockaddr *)&from,
-                                     sizeof from, &result) != RECEIVER_NOTHING;
+                                     sizeof from, 0.0, &result) != RECEIVER_NOTHING;
     forged_ns = (seconds() - start) * 1e9 / (double)n;
 
     /* the names of bench/testbed_auth.py's Python figures, so that the two stand side by side */

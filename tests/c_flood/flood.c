@@ -1,5 +1,5 @@
 /*
- * A flood for the testbed's tests: COUNT valid HELLOs of protocol version 2 under the all-zero key
+ * A flood for the testbed's tests: COUNT valid HELLOs of protocol version 3 under the all-zero key
  * (a link without a key, on loopback), each with a new nonce, sent to HOST:PORT as fast as one core
  * can, in batches of sendmmsg. Each makes the testbed derive a session key and answer a WELCOME,
  * which costs it several times what a HELLO costs the sender: its socket never runs empty.
@@ -19,13 +19,13 @@
 #include <openssl/evp.h>
 #include <openssl/hmac.h>
 
-enum { BATCH = 64, SIZE = 52 }; /* a HELLO: 20 bytes of header, a 16-byte nonce, a 16-byte MAC */
+enum { BATCH = 64, SIZE = 60 }; /* a HELLO: 20 bytes of header, a 16-byte nonce, the patience, a 16-byte MAC */
 
 int main(int argc, char **argv) {
     struct sockaddr_in to;
     struct mmsghdr messages[BATCH];
     struct iovec parts[BATCH];
-    /* magic "CRRY", version 2, type 3 (HELLO), session 0, sequence 0, the nonce, the MAC */
+    /* magic "CRRY", version 3, type 3 (HELLO), session 0, sequence 0, the nonce, a patience of 0.2 s, the MAC */
     static unsigned char datagrams[BATCH][SIZE];
     static const unsigned char key[32]; /* all zero: no key */
     long count, sent = 0;
@@ -56,12 +56,13 @@ int main(int argc, char **argv) {
             unsigned char mac[EVP_MAX_MD_SIZE], *d = datagrams[i];
             unsigned int size = 0;
             const unsigned long long nonce = (unsigned long long)(sent + i) + 1;
-            memcpy(d, "CRRY\x02\x00\x03\x00", 8);
+            memcpy(d, "CRRY\x03\x00\x03\x00", 8);
             memset(d + 8, 0, 12);
             memset(d + 20, 0, 16);
             memcpy(d + 20, &nonce, sizeof nonce);
-            HMAC(EVP_sha256(), key, sizeof key, d, 36, mac, &size);
-            memcpy(d + 36, mac, 16);
+            memcpy(d + 36, "\x9a\x99\x99\x99\x99\x99\xc9\x3f", 8); /* 0.2, little-endian */
+            HMAC(EVP_sha256(), key, sizeof key, d, 44, mac, &size);
+            memcpy(d + 44, mac, 16);
         }
         const int n = sendmmsg(s, messages, batch, 0);
         if (n < 0) continue; /* a full socket buffer: try again */
