@@ -12,6 +12,7 @@ from crane import contract, parameters
 
 from . import addresses, keys, protocol
 from .emulator import Emulator, Faults, PeerError, Settings
+from .notes import Notes
 
 
 #: the plant parameters --set can change, declared (with their valid ranges) as the plant FMU's
@@ -131,7 +132,10 @@ def main(argv=None):
         if not host or not port.isdigit() or int(port) > 65535:
             parser.error(f"--peer {args.peer!r}: expected HOST:PORT with PORT in [0, 65535]")
         peer = (host, int(port))
-    logging.basicConfig(level=logging.INFO, format="crane-testbed: %(message)s")
+    # the log goes through a bounded queue to stderr: a stderr nobody reads never stops the loop
+    notes = Notes(sys.stderr, format="crane-testbed: %(message)s")
+    logging.getLogger().addHandler(notes)
+    logging.getLogger().setLevel(logging.INFO)
     plant = _plant([*(("--set-file", text) for text in _identified(args.set_file)),
                     *(("--set", text) for text in args.set or [])])
     changed = {name: value for name, value in plant.items() if value != parameters.TESTBED[name]}
@@ -156,14 +160,15 @@ def main(argv=None):
     signal.signal(signal.SIGTERM, lambda *_: emulator.stop())
     # before serve() starts the 1 kHz thread, which inherits the scheduling class and the core
     for warning in prepare_process(args.priority, args.cpu, args.lock_memory)[1]:
-        print(f"crane-testbed: {warning}", file=sys.stderr, flush=True)
+        logging.warning("%s", warning)
     print(f"crane-testbed: {args.clock} emulator listening on {addresses.text(emulator.address)}", flush=True)
-    print(f"crane-testbed: {'key file ' + args.key if args.key else 'no key (loopback only)'}", file=sys.stderr, flush=True)
+    logging.info("%s", f"key file {args.key}" if args.key else "no key (loopback only)")
     try:
         emulator.serve()
     except KeyboardInterrupt:
         pass
-    print(f"crane-testbed: stopped; {emulator.counters}", flush=True)
+    print(f"crane-testbed: stopped; {emulator.counters | {'notes_dropped': notes.dropped}}", flush=True)
+    notes.close()
     return 0
 
 

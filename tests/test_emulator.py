@@ -275,3 +275,45 @@ def test_a_peer_that_is_not_of_the_bound_family_is_refused_by_name(capsys):
     with pytest.raises(SystemExit) as refused:
         cli.main(["--port", "0", "--host", "::1", "--peer", "127.0.0.1:5000"])
     assert "--peer '127.0.0.1:5000': 127.0.0.1 is not an address of the family of ::1" in str(refused.value.code)
+
+
+def test_a_stderr_nobody_reads_never_stops_the_emulators_loop():
+    """Finding 5 of issue 38, at the Python emulator: its log lines go through a bounded queue
+    (testbed/notes.py) that a thread of its own writes to stderr. With stderr a pipe nobody reads,
+    that thread stops on the full pipe and the loop goes on: 5000 lines logged return at once, all
+    but what the queue and the pipe hold are dropped and counted, and once the pipe is read the
+    writer says how many it lost."""
+    import logging
+    import os
+    import threading
+
+    from testbed.notes import CAPACITY, Notes
+    read, write = os.pipe()
+    stream = os.fdopen(write, "w")
+    notes = Notes(stream)
+    logger = logging.getLogger("crane-testbed.notes-test")
+    logger.propagate, logger.level = False, logging.INFO
+    logger.addHandler(notes)
+    line = "a watchdog trip, as the emulator logs it: " + "x" * 60
+    logging_done = threading.Thread(target=lambda: [logger.warning(line) for _ in range(5000)])
+    logging_done.start()
+    logging_done.join(60.0)  # a guard against a hang only
+    assert not logging_done.is_alive(), "logging blocked on the unread stderr"
+    held = CAPACITY + 65536 // (len(line) + 1) + 2  # the queue, the pipe's buffer, the line being written
+    assert notes.dropped >= 5000 - held
+    dropped = notes.dropped
+    with os.fdopen(read, "r") as reader:
+        drained = threading.Thread(target=lambda: setattr(drained, "text", reader.read()))
+        drained.start()
+        for _ in range(6000):  # the queue empties into the pipe, now read (a guard of 60 s against a hang)
+            if notes.lines.empty():
+                break
+            time.sleep(0.01)
+        logger.warning("the last line")
+        notes.close(wait=60.0)
+        stream.close()
+        drained.join(60.0)
+    logger.removeHandler(notes)
+    said = [int(n) for n in re.findall(rf"(\d+) log lines were dropped: their queue of {CAPACITY} was full", drained.text)]
+    assert said and sum(said) == dropped  # every lost line counted, and said
+    assert drained.text.rstrip().endswith("the last line")
