@@ -62,10 +62,10 @@ def python_figures(count):
     def mac_alone(k):
         auth.verifies(auth.seal(body))
 
-    plain = struct.Struct("<IHHIQdd")
+    plain = struct.Struct("<IHHIQddd")
 
     def unauthenticated(k):
-        plain.unpack(plain.pack(protocol.MAGIC, protocol.VERSION, 1, number, k + 1, 0.005 * k, 2.5))
+        plain.unpack(plain.pack(protocol.MAGIC, protocol.VERSION, 1, number, k + 1, 0.005 * k, 2.5, 0.0))
 
     forged = bytearray(protocol.encode_command(session, protocol.Command(1, 0.005, 2.5)))
     forged[-1] ^= 1

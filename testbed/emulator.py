@@ -97,7 +97,9 @@ class Emulator:
             peer_address = addresses.resolve(*peer, family)[1] if peer else None
         except (OSError, UnicodeError) as error:
             raise PeerError(f"{peer[0]} is not an address of the family of {host}: {error}") from None
-        self.receiver = Receiver(key, peer_address, rig)
+        # in real time a command older than the drive's watchdog period is not acted on
+        self.receiver = Receiver(key, peer_address, rig, late_after=(self.settings.watchdog
+                                                                     if self.settings.clock == "realtime" else None))
         self.socket = socket.socket(family, socket.SOCK_DGRAM)
         self.socket.bind(bound)
         self.socket.setblocking(False)

@@ -50,6 +50,7 @@ class Link:
         self.rig = None         # the name of the rig that answered the handshake
         self.idle = 0.0         # [s] the session's idle limit, from its WELCOME
         self.active = 0.0       # [monotonic s] the WELCOME, then the last answer
+        self.offset = 0.0       # [s] the testbed's clock less this process's monotonic clock, estimated
         self.socket = socket.socket(family, socket.SOCK_DGRAM)
         loopback = keys.is_loopback(self.peer[0])
         v6 = family == socket.AF_INET6
@@ -97,7 +98,7 @@ class Link:
         """Open a session: HELLO and WELCOME, each attempt with a new nonce; LinkError if none is
         answered by a valid WELCOME."""
         self.refused = False
-        nonces = []  # of this handshake's HELLOs: a WELCOME to any of them opens the session
+        nonces = {}  # of this handshake's HELLOs, and when each was sent: a WELCOME to any opens the session
 
         def welcome(data):
             answer = protocol.decode(data, protocol.WELCOME, self.auth)
@@ -106,16 +107,21 @@ class Link:
             return answer
         patience = (self.retries + 1) * self.timeout
         for _ in range(self.retries + 1):
-            nonces.append(os.urandom(protocol.NONCE_SIZE))
-            self.socket.sendto(protocol.encode_hello(self.auth, protocol.Hello(nonces[-1], patience)), self.peer)
-            answer = self._receive(time.monotonic() + self.timeout, welcome)
+            nonce = os.urandom(protocol.NONCE_SIZE)
+            nonces[nonce] = time.monotonic()
+            self.socket.sendto(protocol.encode_hello(self.auth, protocol.Hello(nonce, patience)), self.peer)
+            answer = self._receive(nonces[nonce] + self.timeout, welcome)
             if answer is not None:
+                received = time.monotonic()
                 if self.expected_rig and answer.rig != self.expected_rig:
                     raise LinkError(f"the testbed at {addresses.text(self.peer)} is the rig {answer.rig!r}, not "
                                     f"{self.expected_rig!r} as the bridge's rig parameter says: refused (its key "
                                     "is the same; is the address right?)")
                 self.session = protocol.Session.derive(self.auth.key, answer)
-                self.rig, self.idle, self.active = answer.rig, answer.idle, time.monotonic()
+                self.rig, self.idle, self.active = answer.rig, answer.idle, received
+                # the WELCOME left the testbed between its HELLO's sending and its own arrival: the
+                # midpoint is off by at most half the round trip, which the testbed's rule absorbs
+                self.offset = answer.clock - (nonces[answer.bridge_nonce] + received) / 2
                 self.sequence = 0
                 return
             self.lost_answers += 1
@@ -156,8 +162,8 @@ class Link:
         """Send one COMMAND (the next sequence number), answered or not."""
         self.time = t
         self.sequence += 1
-        self.socket.sendto(protocol.encode_command(self.session, protocol.Command(self.sequence, t, F_a)),
-                           self.peer)
+        command = protocol.Command(self.sequence, t, F_a, time.monotonic() + self.offset)
+        self.socket.sendto(protocol.encode_command(self.session, command), self.peer)
 
 
 def load_key(key_file):

@@ -4,10 +4,10 @@ HMAC-SHA256 (docs/testbed-protocol.md).
 Every datagram starts with the same header: magic, protocol version, message type, session,
 sequence; and ends with a 16-byte MAC over everything before it. A session starts with a
 handshake: the bridge's HELLO carries its nonce and its patience (how long it tries a step), the
-testbed's WELCOME its own nonce, the session number, its rig's name and the session's idle limit,
-both MACed with the pre-shared key; the session key is derived from the pre-shared key and both
-nonces. Within the session the bridge sends COMMANDs (its clock and the
-actuator force F_a) with growing sequence numbers, and the testbed answers each with a STATE
+testbed's WELCOME its own nonce, the session number, its rig's name, the session's idle limit and
+its clock, both MACed with the pre-shared key; the session key is derived from the pre-shared key
+and both nonces. Within the session the bridge sends COMMANDs (its communication point, the
+actuator force F_a, and when it sent them on the testbed's clock) with growing sequence numbers, and the testbed answers each with a STATE
 (its clock, the encoder positions, the rates where it measures them, status flags), MACed with
 the session key.
 
@@ -40,11 +40,12 @@ SESSION_LABEL = b"CRRY v3 session key"
 _HEADER = struct.Struct("<IHHIQ")  # magic, version, type, session, sequence
 HEADER_SIZE = _HEADER.size  # 20
 _BODIES = {
-    COMMAND: struct.Struct("<dd"),          # time [s], F_a [N]
+    COMMAND: struct.Struct("<ddd"),         # time [s], F_a [N], sent [s] on the testbed's clock
     STATE: struct.Struct("<dddddII"),      # time [s], x [m], theta [rad], x_dot [m/s], theta_dot [rad/s], flags, 0
     HELLO: struct.Struct(f"<{NONCE_SIZE}sd"),  # the bridge's nonce, its patience [s]
-    # the bridge's nonce, the testbed's nonce, the rig's name, the session's idle limit [s]
-    WELCOME: struct.Struct(f"<{NONCE_SIZE}s{NONCE_SIZE}s{RIG_SIZE}sd"),
+    # the bridge's nonce, the testbed's nonce, the rig's name, the session's idle limit [s], the
+    # testbed's clock [s]
+    WELCOME: struct.Struct(f"<{NONCE_SIZE}s{NONCE_SIZE}s{RIG_SIZE}sdd"),
 }
 SIZES = {kind: HEADER_SIZE + body.size + MAC_SIZE for kind, body in _BODIES.items()}
 NAMES = {COMMAND: "COMMAND", STATE: "STATE", HELLO: "HELLO", WELCOME: "WELCOME"}
@@ -74,11 +75,14 @@ class ProtocolError(ValueError):
 
 
 class Command(NamedTuple):
-    """The bridge's command for one step: sequence, bridge time [s], actuator force F_a [N]."""
+    """The bridge's command for one step: sequence, bridge time [s], actuator force F_a [N], and
+    when the bridge sent it [s] on the testbed's clock, as it estimates that clock from the
+    handshake (a real-time testbed drops a command that took too long: docs/testbed-protocol.md)."""
 
     sequence: int
     time: float
     F_a: float
+    sent: float = 0.0
 
 
 class State(NamedTuple):
@@ -105,13 +109,15 @@ class Hello(NamedTuple):
 class Welcome(NamedTuple):
     """The testbed's answer to a HELLO: the session number it chose (not 0), the bridge's nonce
     repeated, its own random nonce, the name its owner gave the rig (at most RIG_SIZE bytes of
-    UTF-8, no NUL; "" for none), and the idle limit [s] after which the session ends."""
+    UTF-8, no NUL; "" for none), the idle limit [s] after which the session ends, and its
+    monotonic clock [s] as it sent the WELCOME."""
 
     session: int
     bridge_nonce: bytes
     testbed_nonce: bytes
     rig: str
     idle: float
+    clock: float = 0.0
 
 
 class Authenticator:
@@ -168,7 +174,7 @@ def encode_hello(auth, hello):
 def encode_welcome(auth, welcome):
     """A WELCOME, MACed with the pre-shared key's authenticator; sequence 0."""
     return _encode(auth, WELCOME, welcome.session, 0, welcome.bridge_nonce, welcome.testbed_nonce,
-                   rig_bytes(welcome.rig), welcome.idle)
+                   rig_bytes(welcome.rig), welcome.idle, welcome.clock)
 
 
 def rig_bytes(rig):
@@ -181,7 +187,7 @@ def rig_bytes(rig):
 
 
 def encode_command(session, command):
-    return _encode(session.auth, COMMAND, session.number, command.sequence, command.time, command.F_a)
+    return _encode(session.auth, COMMAND, session.number, command.sequence, command.time, command.F_a, command.sent)
 
 
 def encode_state(session, state):
@@ -245,7 +251,9 @@ def decode(data, expected, auth, session=0, parsed=None):
             rig = None
         if rig is None:
             raise ProtocolError(f"a WELCOME's rig name {fields[2]!r} is not UTF-8 padded with NUL bytes")
-        return Welcome(number, fields[0], fields[1], rig, fields[3])
+        if not math.isfinite(fields[4]):
+            raise ProtocolError(f"a WELCOME's clock {fields[4]!r} s is not finite")
+        return Welcome(number, fields[0], fields[1], rig, fields[3], fields[4])
     values = fields if kind == COMMAND else fields[:5]
     if not all(map(math.isfinite, values)):
         raise ProtocolError(f"non-finite value in {values}")

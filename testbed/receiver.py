@@ -5,6 +5,7 @@ testbed/c/receiver.c is its C twin.
 """
 import collections
 import logging
+import math
 import secrets
 import time
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ PENDING = 4
 #: testbed and released later finds its session ended
 IDLE_FACTOR = 2.0
 #: the counters of what a receiver drops, in the order of its checks
-DROPS = ("malformed", protocol.OLD_VERSION, "foreign", protocol.OTHER_SESSION, protocol.BAD_MAC, "stale")
+DROPS = ("malformed", protocol.OLD_VERSION, "foreign", protocol.OTHER_SESSION, protocol.BAD_MAC, "stale", "late")
 
 
 @dataclass
@@ -32,18 +33,21 @@ class _Session:
     idle: float    # [s] the idle limit of the session
     active: float  # [s] on the receiver's clock: the WELCOME, then the last COMMAND acted on
     last: int = 0  # the sequence of the last COMMAND acted on
+    delay: float = math.inf  # [s] the least of the session's commands' delays: the path's, and the clocks' offset
 
 
 class Receiver:
     """Protocol state of the testbed: the pre-shared key, the rig's name, the current session and
     up to PENDING pending ones (oldest first), the HELLO nonces seen, and ``counters`` (``DROPS``,
-    ``handshakes`` and ``ended``: sessions ended by their idle limit). ``clock`` [s] is monotonic."""
+    ``handshakes`` and ``ended``: sessions ended by their idle limit). ``clock`` [s] is monotonic.
+    ``late_after`` [s]: a real-time testbed's watchdog period, beyond which a command that took
+    longer than the session's quickest is dropped as late; None (lockstep) for no such check."""
 
-    def __init__(self, key=None, peer=None, rig="", clock=time.monotonic):
+    def __init__(self, key=None, peer=None, rig="", clock=time.monotonic, late_after=None):
         self.auth = protocol.Authenticator(key or protocol.NO_KEY)
         self.peer = peer  # only datagrams from this address are served, when given
         protocol.rig_bytes(rig)  # a name that does not fit is refused here, not at the first HELLO
-        self.rig, self.clock = rig, clock
+        self.rig, self.clock, self.late_after = rig, clock, late_after
         self.current = None
         self.pending = []
         self._nonces = collections.deque(maxlen=NONCES_REMEMBERED)
@@ -80,6 +84,14 @@ class Receiver:
             return self._drop(error.kind, address, reason)
         if command.sequence <= session.last:
             return self._drop("stale", address, f"command {command.sequence}, not after {session.last}")
+        if self.late_after is not None:
+            delay = now - command.sent
+            session.delay = min(session.delay, delay)
+            if delay - session.delay > self.late_after:
+                session.last = command.sequence  # never to be acted on, not even once more
+                return self._drop("late", address, f"command {command.sequence} took {delay - session.delay:.3g} s "
+                                  f"longer than the session's quickest, more than the watchdog's "
+                                  f"{self.late_after:g} s: withheld, or a network that slow")
         if session is not self.current:  # a pending one's first COMMAND: the others are given up
             log.info("session %d with %s", number, addresses.text(address))
             self.current, self.pending = session, []
@@ -107,7 +119,7 @@ class Receiver:
         while number in taken:
             number = secrets.randbits(32)
         idle = min(IDLE_FACTOR * hello.patience, protocol.MAX_PATIENCE)
-        welcome = protocol.Welcome(number, hello.nonce, secrets.token_bytes(protocol.NONCE_SIZE), self.rig, idle)
+        welcome = protocol.Welcome(number, hello.nonce, secrets.token_bytes(protocol.NONCE_SIZE), self.rig, idle, now)
         self.pending = [*self.pending[-(PENDING - 1):],
                         _Session(protocol.Session.derive(self.auth.key, welcome), idle, now)]
         self.counters["handshakes"] += 1

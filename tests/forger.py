@@ -93,7 +93,7 @@ def main(host, port):
         if kind != COMMAND:
             continue
         header = payload[:8] + struct.pack("<IQ", session, sequence + 10 ** 6)
-        body = header + struct.pack("<dd", 0.0, 500.0)
+        body = header + struct.pack("<ddd", 0.0, 500.0, 0.0)  # time, F_a, sent
         send("spoofed", body + rng.randbytes(16), bridge)
         send("wrong_key", body + hmac.new(own_key, body, hashlib.sha256).digest()[:16], bridge)
         if len(commands) >= 2:

@@ -44,9 +44,9 @@ def python_example():
     return {
         "key": key,
         "hello": protocol.encode_hello(auth, protocol.Hello(bridge_nonce, 0.2)),
-        "welcome": protocol.encode_welcome(auth, protocol.Welcome(number, bridge_nonce, testbed_nonce, "lab rig 1", 0.4)),
+        "welcome": protocol.encode_welcome(auth, protocol.Welcome(number, bridge_nonce, testbed_nonce, "lab rig 1", 0.4, 0.0)),
         "session_key": session_key,
-        "command": protocol.encode_command(session, protocol.Command(1, 0.005, 2.5)),
+        "command": protocol.encode_command(session, protocol.Command(1, 0.005, 2.5, 0.01)),
         "state": protocol.encode_state(session, protocol.State(1, 0.005, 0.0001, -0.0017453292519943296, 0.0, 0.0)),
     }
 
@@ -222,11 +222,11 @@ def test_each_kind_of_drop_is_counted_as_the_python_receiver_counts_it(c_testbed
     with running(c_testbed, "--clock", "lockstep") as testbed:
         drop_one_of_each_kind(testbed.address)
     counted = {"malformed": 3, "old_version": 1, "foreign": 0, "other_session": 1, "bad_mac": 1, "stale": 2,
-               "handshakes": 2}
+               "late": 0, "handshakes": 2}
     assert {name: testbed.counters[name] for name in counted} == counted
     assert {name: emulator.counters[name] for name in counted} == counted
     assert "this end speaks only version 3" in testbed.stderr
-    for name in DROPS[:2] + DROPS[3:]:
+    for name in DROPS[:2] + DROPS[3:-1]:  # no foreign sender here, and no late command in lockstep
         assert testbed.stderr.count(f"({name}): ") == 1  # the first of each kind, only
 
 

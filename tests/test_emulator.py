@@ -99,7 +99,8 @@ def test_malformed_stale_and_unauthentic_datagrams_are_dropped_and_counted(serve
     link.socket.sendto(command, emulator.address)
     assert _ask(link, 0.01, 0.0).sequence == 2
     counts = {kind: emulator.counters[kind] for kind in DROPS}
-    assert counts == {"malformed": 4, "old_version": 1, "foreign": 0, "other_session": 1, "bad_mac": 1, "stale": 1}
+    assert counts == {"malformed": 4, "old_version": 1, "foreign": 0, "other_session": 1, "bad_mac": 1, "stale": 1,
+                      "late": 0}
     assert emulator.force == 0.0  # no forged force acted
 
 

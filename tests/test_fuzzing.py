@@ -867,7 +867,7 @@ def test_inputs_found_by_fuzzing_are_refused(work, reader, content):
 # --- testbed datagrams -----------------------------------------------------------------------
 # the layout of docs/testbed-protocol.md, written here independently of protocol.py
 MAGIC = 0x59525243
-SIZES = {COMMAND: 52, STATE: 84, HELLO: 60, WELCOME: 108}
+SIZES = {COMMAND: 60, STATE: 84, HELLO: 60, WELCOME: 116}
 KEY, NUMBER = bytes(range(32)), 0x12345678
 SESSION = Session(NUMBER, Authenticator(KEY))
 u16, u32, u64 = st.integers(0, 2 ** 16 - 1), st.integers(0, 2 ** 32 - 1), st.integers(0, 2 ** 64 - 1)
@@ -910,7 +910,7 @@ def what_the_bytes_say(data, expected):
         patience, = struct.unpack_from("<d", data, 36)
         return ((data[20:36], patience), None) if duration(patience) else (None, "patience")
     if kind == WELCOME:
-        idle, = struct.unpack_from("<d", data, 84)
+        idle, clock = struct.unpack_from("<dd", data, 84)
         rig = data[52:84].rstrip(b"\0")
         if not number:
             return None, "session 0"
@@ -920,8 +920,10 @@ def what_the_bytes_say(data, expected):
             name = rig.decode("utf-8")
         except UnicodeDecodeError:
             return None, "rig name"
-        return ((number, data[20:36], data[36:52], name, idle), None) if "\0" not in name else (None, "rig name")
-    values = struct.unpack_from("<2d" if kind == COMMAND else "<5d", data, 20)
+        if "\0" in name:
+            return None, "rig name"
+        return ((number, data[20:36], data[36:52], name, idle, clock), None) if math.isfinite(clock) else (None, "clock")
+    values = struct.unpack_from("<3d" if kind == COMMAND else "<5d", data, 20)
     if not all(map(math.isfinite, values)):
         return None, "non-finite"
     if kind == COMMAND:
@@ -972,8 +974,10 @@ def datagrams(draw):
             body += (draw(st.binary(min_size=32, max_size=32)) if "values" in wild
                      else draw(RIG_NAMES).encode().ljust(32, b"\0"))
         body += struct.pack("<d", draw(any_float if "values" in wild else st.floats(1e-4, 1e4)))
+        if kind == WELCOME:
+            body += struct.pack("<d", draw(any_float if "values" in wild else finite))
     else:
-        values = [draw(any_float if "values" in wild else finite) for _ in range(2 if kind == COMMAND else 5)]
+        values = [draw(any_float if "values" in wild else finite) for _ in range(3 if kind == COMMAND else 5)]
         body = struct.pack(f"<{len(values)}d", *values)
         if kind == STATE:
             flags = draw(unknown_flags | u32) if "flags" in wild else draw(st.integers(0, 15))
@@ -992,7 +996,7 @@ def test_a_datagram_of_any_fields_decodes_to_those_fields_or_is_refused_with_the
 
 def _valid(draw, kind):
     if kind == COMMAND:
-        return protocol.encode_command(SESSION, draw(st.builds(Command, u64, finite, finite)))
+        return protocol.encode_command(SESSION, draw(st.builds(Command, u64, finite, finite, finite)))
     if kind == STATE:
         return protocol.encode_state(SESSION, draw(st.builds(State, u64, finite, finite, finite, finite, finite,
                                                              st.integers(0, 15))))
@@ -1001,7 +1005,8 @@ def _valid(draw, kind):
     if kind == HELLO:
         return protocol.encode_hello(SESSION.auth, protocol.Hello(draw(nonce), draw(patience)))
     return protocol.encode_welcome(SESSION.auth, protocol.Welcome(draw(st.integers(1, 2 ** 32 - 1)), draw(nonce),
-                                                                  draw(nonce), draw(RIG_NAMES), draw(patience)))
+                                                                  draw(nonce), draw(RIG_NAMES), draw(patience),
+                                                                  draw(finite)))
 
 
 @st.composite

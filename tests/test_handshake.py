@@ -182,3 +182,61 @@ def test_the_receivers_sessions_end_at_their_idle_limit_on_its_clock():
     pending = session(0.25)
     assert command(pending, 1, 2.0 + 1e-6) is None     # pending from 1.5 s on, given up after 0.5 s
     assert receiver.counters["other_session"] == 2 and receiver.counters["ended"] == 1
+
+
+# --- version 3: late commands in real time ------------------------------------------------------
+@pytest.mark.parametrize("kind", ["python", "c"])
+def test_a_command_sent_long_before_it_arrives_is_dropped_as_late_in_real_time(kind, start_emulator, c_testbed):
+    """A real-time testbed (a watchdog of 1 s, generous for a busy machine): a COMMAND of 900 N
+    that says it was sent 5 s ago, as one withheld and released would, is dropped as late, never
+    acted on nor answered; the bridge's next step is answered as ever."""
+    import time
+
+    from testbed.link import Link
+    with _real_time(kind, start_emulator, c_testbed) as (address, counters):
+        bridge = Link(*address, timeout=2.0, retries=1)
+        bridge.handshake()
+        bridge.exchange(0.005, 1.0, "the first step")
+        late = protocol.Command(bridge.sequence + 1, 0.01, 900.0, time.monotonic() + bridge.offset - 5.0)
+        bridge.socket.sendto(protocol.encode_command(bridge.session, late), bridge.peer)
+        bridge.sequence += 1  # the next step's commands come after it
+        assert bridge.exchange(0.015, 2.0, "the next step").sequence == late.sequence + 1
+        assert bridge.discarded == 0  # no answer to the late command came before the next step's
+        bridge.close()
+    assert counters["late"] == 1
+
+
+@contextmanager
+def _real_time(kind, start_emulator, c_testbed):
+    """The address of a real-time testbed of ``kind`` with a watchdog of 1 s, and its counters
+    after it stopped (a dict filled in then)."""
+    counters = {}
+    if kind == "python":
+        from testbed.emulator import Settings
+        emulator = start_emulator(settings=Settings(clock="realtime", watchdog=1.0))
+        yield emulator.address, counters
+        counters.update(emulator.counters)
+        return
+    from c_testbed import running
+    with running(c_testbed, "--watchdog", "1.0") as testbed:
+        yield testbed.address, counters
+    counters.update(testbed.counters)
+
+
+def test_the_receiver_takes_a_commands_delay_against_its_sessions_least():
+    """testbed/receiver.py on a clock of its own: the least delay of a session's commands is the
+    path's (and the clocks' offset, here 3 s); one delayed by more than the watchdog period above
+    it is late. A lockstep receiver does not check."""
+    from testbed.receiver import Receiver
+    now, sender = [0.0], ("127.0.0.1", 9)
+    for late_after, counted in ((0.05, 1), (None, 0)):
+        receiver = Receiver(protocol.NO_KEY, clock=lambda: now[0], late_after=late_after)
+        welcome = protocol.decode(receiver.handle(protocol.encode_hello(AUTH, protocol.Hello(os.urandom(16), PATIENCE)),
+                                                  sender)[1], protocol.WELCOME, AUTH)
+        session = protocol.Session.derive(protocol.NO_KEY, welcome)
+        acted = []
+        for number, (arrival, sent) in enumerate([(1.0, -2.0), (1.1, -1.85), (1.2, -1.799), (1.3, -1.75)], start=1):
+            now[0] = arrival  # delays 3.0, 2.95 (the least), 2.999 (0.049 above it), 3.05 (0.1 above it)
+            answer = receiver.handle(protocol.encode_command(session, protocol.Command(number, 0.0, 1.0, sent)), sender)
+            acted.append(answer is not None)
+        assert acted == [True, True, True, not counted] and receiver.counters["late"] == counted

@@ -41,18 +41,18 @@ def test_state_round_trip(number, time, x, theta, x_dot, theta_dot, flags):
 
 def test_the_documented_layout():
     data = protocol.encode_command(SESSION, Command(7, 0.25, -3.5))
-    assert len(data) == protocol.COMMAND_SIZE == 52
+    assert len(data) == protocol.COMMAND_SIZE == 60
     assert data[:20] == struct.pack("<IHHIQ", 0x59525243, 3, 1, 0x12345678, 7)
-    assert struct.unpack("<dd", data[20:36]) == (0.25, -3.5)
+    assert struct.unpack("<ddd", data[20:44]) == (0.25, -3.5, 0.0)
     data = protocol.encode_state(SESSION, State(7, 1.0, 0.5, 0.1, 0.0, 0.0, protocol.RATES_VALID))
     assert len(data) == protocol.STATE_SIZE == 84
     assert struct.unpack("<II", data[60:68]) == (8, 0)
-    assert (protocol.HELLO_SIZE, protocol.WELCOME_SIZE) == (60, 108)
+    assert (protocol.HELLO_SIZE, protocol.WELCOME_SIZE) == (60, 116)
     auth = Authenticator(bytes(32))
     data = protocol.encode_hello(auth, protocol.Hello(b"n" * 16, 0.2))
     assert data[20:36] == b"n" * 16 and struct.unpack("<d", data[36:44]) == (0.2,)
-    data = protocol.encode_welcome(auth, protocol.Welcome(5, b"b" * 16, b"t" * 16, "rig \u00e9", 0.4))
-    assert data[52:84] == "rig \u00e9".encode() + bytes(32 - 6) and struct.unpack("<d", data[84:92]) == (0.4,)
+    data = protocol.encode_welcome(auth, protocol.Welcome(5, b"b" * 16, b"t" * 16, "rig \u00e9", 0.4, 12.5))
+    assert data[52:84] == "rig \u00e9".encode() + bytes(32 - 6) and struct.unpack("<dd", data[84:100]) == (0.4, 12.5)
 
 
 def test_the_worked_example_is_what_the_protocol_sends():
@@ -62,10 +62,10 @@ def test_the_worked_example_is_what_the_protocol_sends():
     auth = Authenticator(key)
     assert protocol.encode_hello(auth, protocol.Hello(nonce_b, 0.2)) == example["hello"]
     welcome = protocol.decode(example["welcome"], WELCOME, auth)
-    assert welcome == protocol.Welcome(0x12345678, nonce_b, nonce_t, "lab rig 1", 0.4)
+    assert welcome == protocol.Welcome(0x12345678, nonce_b, nonce_t, "lab rig 1", 0.4, 0.0)
     session = Session.derive(key, welcome)
     assert session.auth.key == example["session_key"]
-    assert protocol.encode_command(session, Command(1, 0.005, 2.5)) == example["command"]
+    assert protocol.encode_command(session, Command(1, 0.005, 2.5, 0.01)) == example["command"]
     state = State(1, 0.005, 0.0001, -math.radians(0.1), 0.0, 0.0, 0)
     assert protocol.encode_state(session, state) == example["state"]
 
@@ -110,7 +110,7 @@ def _resealed(data, start, replacement, auth=SESSION.auth):
 
 
 @pytest.mark.parametrize("mutate, reason, kind", [
-    (lambda d: d[:-1], "size 51 bytes, expected 52 for a COMMAND", "malformed"),
+    (lambda d: d[:-1], "size 59 bytes, expected 60 for a COMMAND", "malformed"),
     (lambda d: d[:10], "shorter than the 20-byte header", "malformed"),
     (lambda d: b"XXXX" + d[4:], "magic", "malformed"),
     (lambda d: struct.pack("<IHHIdd", protocol.MAGIC, 1, 1, 7, 0.0, 1.0), "protocol version 1, which is no longer "

@@ -692,6 +692,8 @@ int main(int argc, char **argv) {
              "provider", reason);
     }
     OPENSSL_cleanse(key, sizeof key); /* the receiver has its own copy */
+    /* in real time a command older than the drive's watchdog period is not acted on */
+    testbed.receiver.late_after = s->lockstep ? 0.0 : s->watchdog;
     check_cpu(s->cpu);
     if (hardware_open(error, sizeof error) != 0) fail("cannot open the crane: %s", error);
 
@@ -763,11 +765,13 @@ int main(int argc, char **argv) {
                ", \"ended\": %" PRIu64
                ", \"malformed\": %" PRIu64 ", \"old_version\": %" PRIu64 ", \"foreign\": %" PRIu64
                ", \"other_session\": %" PRIu64 ", \"bad_mac\": %" PRIu64 ", \"stale\": %" PRIu64
+               ", \"late\": %" PRIu64
                ", \"watchdog_trips\": %" PRIu64 ", \"clipped\": %" PRIu64 ", \"travel_limit\": %" PRIu64
                ", \"emergency_stops\": %" PRIu64 "}\n",
                testbed.answered, c->repeated, r->handshakes, r->ended, r->dropped[PROTOCOL_MALFORMED],
                r->dropped[PROTOCOL_OLD_VERSION], r->dropped[PROTOCOL_FOREIGN], r->dropped[PROTOCOL_OTHER_SESSION],
-               r->dropped[PROTOCOL_BAD_MAC], r->dropped[PROTOCOL_STALE], c->watchdog_trips, c->clipped,
+               r->dropped[PROTOCOL_BAD_MAC], r->dropped[PROTOCOL_STALE], r->dropped[PROTOCOL_LATE], c->watchdog_trips,
+               c->clipped,
                c->travel_limit, c->emergency_stops);
     }
     fflush(stdout);

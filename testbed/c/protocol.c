@@ -20,7 +20,7 @@ static const char SESSION_LABEL[] = "CRRY v3 session key"; /* its 19 bytes, not 
 
 const char *protocol_verdict_name(enum protocol_verdict verdict) {
     static const char *const names[PROTOCOL_VERDICTS] = {"valid", "malformed", "old_version", "foreign",
-                                                         "other_session", "bad_mac", "stale"};
+                                                         "other_session", "bad_mac", "stale", "late"};
     return (unsigned)verdict < PROTOCOL_VERDICTS ? names[verdict] : "?";
 }
 
@@ -234,7 +234,7 @@ int protocol_rig_fits(const char *rig) {
 size_t protocol_encode_welcome(const struct protocol_key *key, uint32_t session,
                                const uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
                                const uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE], const char *rig, double idle,
-                               uint8_t out[PROTOCOL_WELCOME_SIZE]) {
+                               double clock, uint8_t out[PROTOCOL_WELCOME_SIZE]) {
     if (!protocol_rig_fits(rig)) return 0;
     put_header(out, PROTOCOL_WELCOME, session, 0);
     memcpy(out + 20, bridge_nonce, PROTOCOL_NONCE_SIZE);
@@ -242,6 +242,7 @@ size_t protocol_encode_welcome(const struct protocol_key *key, uint32_t session,
     memset(out + 52, 0, PROTOCOL_RIG_SIZE);
     memcpy(out + 52, rig, strlen(rig));
     put_f64(out + 84, idle);
+    put_f64(out + 92, clock);
     return seal(key, out, PROTOCOL_WELCOME_SIZE);
 }
 
@@ -250,6 +251,7 @@ size_t protocol_encode_command(const struct protocol_key *session_key, uint32_t 
     put_header(out, PROTOCOL_COMMAND, session, command->sequence);
     put_f64(out + 20, command->time);
     put_f64(out + 28, command->F_a);
+    put_f64(out + 36, command->sent);
     return seal(session_key, out, PROTOCOL_COMMAND_SIZE);
 }
 
@@ -297,7 +299,7 @@ enum protocol_verdict protocol_decode_welcome(const struct protocol_key *key, co
                                               size_t size, uint32_t *session,
                                               uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
                                               uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE],
-                                              char rig[PROTOCOL_RIG_SIZE + 1], double *idle) {
+                                              char rig[PROTOCOL_RIG_SIZE + 1], double *idle, double *clock) {
     struct protocol_header header;
     const enum protocol_verdict verdict = check(key, PROTOCOL_WELCOME, 0, 0, data, size, &header);
     if (verdict != PROTOCOL_VALID) return verdict;
@@ -310,8 +312,10 @@ enum protocol_verdict protocol_decode_welcome(const struct protocol_key *key, co
     memcpy(rig, data + 52, n);
     rig[n] = 0;
     *idle = get_f64(data + 84);
-    return memchr(rig, 0, n) == NULL && utf8((const uint8_t *)rig, n) && duration(*idle) ? PROTOCOL_VALID
-                                                                                           : PROTOCOL_MALFORMED;
+    *clock = get_f64(data + 92);
+    return memchr(rig, 0, n) == NULL && utf8((const uint8_t *)rig, n) && duration(*idle) && isfinite(*clock)
+               ? PROTOCOL_VALID
+               : PROTOCOL_MALFORMED;
 }
 
 enum protocol_verdict protocol_decode_command(const struct protocol_key *session_key, uint32_t session,
@@ -322,7 +326,9 @@ enum protocol_verdict protocol_decode_command(const struct protocol_key *session
     command->sequence = header.sequence;
     command->time = get_f64(data + 20);
     command->F_a = get_f64(data + 28);
-    return isfinite(command->time) && isfinite(command->F_a) ? PROTOCOL_VALID : PROTOCOL_MALFORMED;
+    command->sent = get_f64(data + 36);
+    return isfinite(command->time) && isfinite(command->F_a) && isfinite(command->sent) ? PROTOCOL_VALID
+                                                                                        : PROTOCOL_MALFORMED;
 }
 
 enum protocol_verdict protocol_decode_state(const struct protocol_key *session_key, uint32_t session,

@@ -23,10 +23,10 @@ enum {
     PROTOCOL_MAC_SIZE = 16,   /* [bytes] HMAC-SHA256 truncated to its first 128 bits */
     PROTOCOL_RIG_SIZE = 32,   /* [bytes] a rig's name in a WELCOME: UTF-8, padded with NUL bytes */
     PROTOCOL_HEADER_SIZE = 20,
-    PROTOCOL_COMMAND_SIZE = 52,
+    PROTOCOL_COMMAND_SIZE = 60,
     PROTOCOL_STATE_SIZE = 84,
     PROTOCOL_HELLO_SIZE = 60,
-    PROTOCOL_WELCOME_SIZE = 108
+    PROTOCOL_WELCOME_SIZE = 116
 };
 
 /* the flags of a STATE */
@@ -46,6 +46,7 @@ enum protocol_verdict {
     PROTOCOL_OTHER_SESSION,
     PROTOCOL_BAD_MAC,
     PROTOCOL_STALE,
+    PROTOCOL_LATE, /* a real-time testbed's: a command that took too long (receiver.c) */
     PROTOCOL_VERDICTS
 };
 
@@ -75,6 +76,7 @@ struct protocol_command {
     uint64_t sequence;
     double time; /* [s] the end of the step the force is for */
     double F_a;  /* [N] the actuator force */
+    double sent; /* [s] when the bridge sent it, on the testbed's clock as the bridge estimates it */
 };
 
 struct protocol_state {
@@ -140,7 +142,7 @@ size_t protocol_encode_hello(const struct protocol_key *key, const uint8_t nonce
 size_t protocol_encode_welcome(const struct protocol_key *key, uint32_t session,
                                const uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
                                const uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE], const char *rig, double idle,
-                               uint8_t out[PROTOCOL_WELCOME_SIZE]);
+                               double clock, uint8_t out[PROTOCOL_WELCOME_SIZE]);
 
 /* whether ``rig`` can be a WELCOME's rig name: at most PROTOCOL_RIG_SIZE bytes of UTF-8 */
 int protocol_rig_fits(const char *rig);
@@ -157,12 +159,12 @@ size_t protocol_encode_state(const struct protocol_key *session_key, uint32_t se
 enum protocol_verdict protocol_decode_hello(const struct protocol_key *key, const uint8_t *data, size_t size,
                                             uint8_t nonce[PROTOCOL_NONCE_SIZE], double *patience);
 /* a HELLO's and a WELCOME's sequence must be 0; a WELCOME's session is its content, checked to be
- * not 0, its idle limit as a HELLO's patience, its rig name UTF-8 padded with NUL bytes (into rig,
+ * not 0, its idle limit as a HELLO's patience, its clock finite, its rig name UTF-8 padded with NUL bytes (into rig,
  * terminated); all after the MAC */
 enum protocol_verdict protocol_decode_welcome(const struct protocol_key *key, const uint8_t *data, size_t size,
                                               uint32_t *session, uint8_t bridge_nonce[PROTOCOL_NONCE_SIZE],
                                               uint8_t testbed_nonce[PROTOCOL_NONCE_SIZE],
-                                              char rig[PROTOCOL_RIG_SIZE + 1], double *idle);
+                                              char rig[PROTOCOL_RIG_SIZE + 1], double *idle, double *clock);
 enum protocol_verdict protocol_decode_command(const struct protocol_key *session_key, uint32_t session,
                                               const uint8_t *data, size_t size, struct protocol_command *command);
 enum protocol_verdict protocol_decode_state(const struct protocol_key *session_key, uint32_t session,

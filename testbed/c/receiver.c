@@ -1,5 +1,6 @@
 #include "receiver.h"
 
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
@@ -190,10 +191,11 @@ static enum receiver_action hello(struct receiver *receiver, const uint8_t *data
     session.idle = RECEIVER_IDLE_FACTOR * patience < PROTOCOL_MAX_PATIENCE ? RECEIVER_IDLE_FACTOR * patience
                                                                            : PROTOCOL_MAX_PATIENCE;
     session.active = now;
+    session.delay = INFINITY;
     if (!protocol_session_key(&receiver->key, bridge_nonce, testbed_nonce, session.number, session_key) ||
         !protocol_key_init(&session.key, session_key) ||
         !protocol_encode_welcome(&receiver->key, session.number, bridge_nonce, testbed_nonce, receiver->rig,
-                                 session.idle, result->welcome)) {
+                                 session.idle, now, result->welcome)) {
         OPENSSL_cleanse(session_key, sizeof session_key);
         protocol_key_free(&session.key);
         if (receiver->log)
@@ -251,7 +253,18 @@ static enum receiver_action command(struct receiver *receiver, const uint8_t *da
                 (unsigned long)session->number, (unsigned long long)session->last_sequence);
         return RECEIVER_NOTHING;
     }
-    session->last_sequence = command.sequence;
+    session->last_sequence = command.sequence; /* a late one too: it is never to be acted on */
+    if (receiver->late_after > 0.0) {
+        const double delay = now - command.sent;
+        if (delay < session->delay) session->delay = delay;
+        if (delay - session->delay > receiver->late_after) {
+            if (first(receiver, PROTOCOL_LATE))
+                say(receiver, PROTOCOL_LATE, from, from_size, "COMMAND %llu took %.3g s longer than the session's "
+                    "quickest, more than the watchdog's %g s: withheld, or a network that slow",
+                    (unsigned long long)command.sequence, delay - session->delay, receiver->late_after);
+            return RECEIVER_NOTHING;
+        }
+    }
     session->active = now;
     if (session != &receiver->current) { /* a pending one's first valid COMMAND: the bridge has the key; the old
                                             session ends, and the other pending ones are given up */

@@ -30,6 +30,8 @@ struct receiver_session {
     uint64_t last_sequence;  /* of the last COMMAND acted on; 0 before the first */
     double idle;             /* [s] the session's idle limit, told in its WELCOME */
     double active;           /* [s] on the caller's monotonic clock: the WELCOME, then the last COMMAND acted on */
+    double delay;            /* [s] the least delay of its commands (arrival less sent): the path's and the clocks'
+                                offset; INFINITY before the first */
 };
 
 /* Where a receiver says what it drops: a whole line, without its end (the program's queue, which
@@ -54,6 +56,8 @@ struct receiver {
     uint64_t handshakes;                 /* WELCOMEs given */
     uint64_t ended;                      /* sessions ended by their idle limit */
     char rig[PROTOCOL_RIG_SIZE + 1];     /* the rig's name, which every WELCOME carries */
+    double late_after; /* [s] a real-time testbed's watchdog period: a command delayed by more than its session's
+                          least delay plus this is dropped as late; 0: no such check (lockstep) */
     receiver_log *log;                   /* the first drop of each kind is said here; NULL: silent */
     int (*random)(unsigned char *buffer, int size); /* RAND_bytes; replaced by the worked example */
 };

@@ -71,11 +71,11 @@ static int example(void) {
     static struct receiver receiver;
     struct receiver_result result;
     const struct sockaddr_in from = sender();
-    const struct protocol_command sent = {1, 0.005, 2.5};
+    const struct protocol_command sent = {1, 0.005, 2.5, 0.01};
     const struct protocol_state answered = {1, 0.005, 0.0001, -0.0017453292519943296, 0.0, 0.0, 0};
     struct protocol_state state_back;
     uint32_t session = 0;
-    double patience = 0.0, idle = 0.0;
+    double patience = 0.0, idle = 0.0, clock = -1.0;
     char rig[PROTOCOL_RIG_SIZE + 1];
     for (int i = 0; i < PROTOCOL_KEY_SIZE; i++) key_bytes[i] = (uint8_t)i;
     for (int i = 0; i < PROTOCOL_NONCE_SIZE; i++) {
@@ -102,7 +102,7 @@ static int example(void) {
                             &result) == RECEIVER_WELCOME, "the receiver answers the HELLO with a WELCOME");
     print_hex("welcome", result.welcome, sizeof result.welcome);
     expect(protocol_decode_welcome(&key, result.welcome, sizeof result.welcome, &session, nonce_back, testbed_back,
-                                   rig, &idle) == PROTOCOL_VALID && session == SESSION &&
+                                   rig, &idle, &clock) == PROTOCOL_VALID && session == SESSION && clock == 0.0 &&
            memcmp(nonce_back, bridge_nonce, sizeof nonce_back) == 0 &&
            memcmp(testbed_back, testbed_nonce, sizeof testbed_back) == 0 && strcmp(rig, EXAMPLE_RIG) == 0 &&
            idle == RECEIVER_IDLE_FACTOR * EXAMPLE_PATIENCE, "decode the WELCOME");
@@ -118,7 +118,8 @@ static int example(void) {
     print_hex("command", command, sizeof command);
     expect(receiver_receive(&receiver, command, sizeof command, (const struct sockaddr *)&from, sizeof from, 0.01,
                             &result) == RECEIVER_COMMAND && result.command.sequence == sent.sequence &&
-           result.command.time == sent.time && result.command.F_a == sent.F_a && result.session == SESSION &&
+           result.command.time == sent.time && result.command.F_a == sent.F_a && result.command.sent == sent.sent &&
+           result.session == SESSION &&
            result.session_key == &receiver.current.key && receiver.current.open &&
            receiver.current.number == SESSION && !receiver.pending[0].open && !receiver.pending[0].key.context,
            "the receiver acts on the COMMAND, and its session is the current one");
@@ -180,12 +181,12 @@ static int handshake(struct bridge *bridge, struct receiver *receiver) {
     random_bytes(nonce, sizeof nonce);
     protocol_key_free(&bridge->session_key); /* the session before, if any */
     char rig[PROTOCOL_RIG_SIZE + 1];
-    double idle;
+    double idle, clock;
     if (!protocol_encode_hello(&bridge->key, nonce, EXAMPLE_PATIENCE, data) ||
         receiver_receive(receiver, data, sizeof data, (const struct sockaddr *)&from, sizeof from, 0.0, &result) !=
             RECEIVER_WELCOME ||
         protocol_decode_welcome(&bridge->key, result.welcome, sizeof result.welcome, &bridge->session, nonce,
-                                testbed_nonce, rig, &idle) != PROTOCOL_VALID ||
+                                testbed_nonce, rig, &idle, &clock) != PROTOCOL_VALID ||
         !protocol_session_key(&bridge->key, nonce, testbed_nonce, bridge->session, session_bytes) ||
         !protocol_key_init(&bridge->session_key, session_bytes)) {
         fprintf(stderr, "testbed-selftest: FAILED: no handshake\n");
@@ -237,6 +238,7 @@ static size_t valid_command(struct bridge *bridge, uint8_t *data) {
     command.sequence = ++bridge->sequence;
     command.time = random_double();
     command.F_a = random_double();
+    command.sent = random_double();
     return protocol_encode_command(&bridge->session_key, bridge->session, &command, data);
 }
 
@@ -437,7 +439,7 @@ static int bench(long n) {
 
     start = seconds();
     for (long i = 0; i < n; i++) {
-        const struct protocol_command command = {(uint64_t)i + 1, 0.005 * (double)i, 2.5};
+        const struct protocol_command command = {(uint64_t)i + 1, 0.005 * (double)i, 2.5, 0.0};
         verified += protocol_encode_command(&bridge.session_key, bridge.session, &command, data) &&
                     protocol_verifies(&bridge.session_key, data, PROTOCOL_COMMAND_SIZE);
     }
@@ -452,7 +454,7 @@ static int bench(long n) {
     state_ns = (seconds() - start) * 1e9 / (double)n;
 
     {
-        const struct protocol_command command = {1, 0.005, 2.5};
+        const struct protocol_command command = {1, 0.005, 2.5, 0.0};
         expect(protocol_encode_command(&bridge.session_key, bridge.session, &command, data) != 0,
                "encode the COMMAND to forge");
         data[PROTOCOL_COMMAND_SIZE - 1] ^= 1; /* a forgery: the session's number, a wrong MAC */
