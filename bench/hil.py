@@ -223,7 +223,8 @@ def lockstep_reference(seconds):
 
 def network_run(seconds, testbed, loss, jitter, reference):
     """One real-time run through the relay: (retries, overruns, lateness max [s], watchdog trips,
-    largest |x - x_lockstep| [m] and |theta - theta_lockstep| [rad]), or the RunFailed."""
+    late commands the testbed dropped, largest |x - x_lockstep| [m] and |theta - theta_lockstep|
+    [rad]), or the RunFailed."""
     import numpy as np
     process, port = _start_testbed(testbed)
     relay = subprocess.Popen([sys.executable, "-m", "testbed.relay", "--to", f"127.0.0.1:{port}", "--loss", str(loss),
@@ -245,14 +246,14 @@ def network_run(seconds, testbed, loss, jitter, reference):
         counters = _stopped_counters(process)
     x, theta = reference
     return (int(rows["plant.lost_answers"][-1]), figures["overruns"], figures["lateness_max"],
-            counters.get("watchdog_trips", 0), float(np.max(np.abs(rows["plant.x"] - x))),
+            counters.get("watchdog_trips", 0), counters.get("late", 0), float(np.max(np.abs(rows["plant.x"] - x))),
             float(np.max(np.abs(rows["plant.theta"] - theta))))
 
 
 def network_section(seconds, testbeds):
     print(f"\nhil-e1-proposed in real time through testbed/relay.py ({seconds:g} s), against the lockstep run:\n")
-    print("| testbed | loss | jitter [ms] | retries | overruns | lateness max [ms] | watchdog trips | "
-          "max abs x diff [mm] | max abs theta diff [deg] |\n|---|---|---|---|---|---|---|---|---|")
+    print("| testbed | loss | jitter [ms] | retries | overruns | lateness max [ms] | watchdog trips | late commands | "
+          "max abs x diff [mm] | max abs theta diff [deg] |\n|---|---|---|---|---|---|---|---|---|---|")
     reference = lockstep_reference(seconds)
     for testbed in testbeds:
         for loss, jitter in NETWORKS:
@@ -261,8 +262,8 @@ def network_section(seconds, testbeds):
             if isinstance(result, RunFailed):
                 print(f"{head} stopped: {str(result).splitlines()[0][:160]} |", flush=True)
                 continue
-            retries, overruns, late, trips, dx, dtheta = result
-            print(f"{head} {retries} | {overruns} | {late * 1e3:.2f} | {trips} | {dx * 1e3:.3f} | "
+            retries, overruns, late, trips, dropped, dx, dtheta = result
+            print(f"{head} {retries} | {overruns} | {late * 1e3:.2f} | {trips} | {dropped} | {dx * 1e3:.3f} | "
                   f"{dtheta * 180 / 3.141592653589793:.3f} |", flush=True)
 
 
