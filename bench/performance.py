@@ -17,6 +17,9 @@
    compiled core, and its Python loop), fmpy's ``simulate_fmu`` and libcosim on an SSP of the
    same FMU, each as the time of 2N steps minus that of N (start-up cancels), and the ratio of
    each to ours. ``--only 5`` runs this section alone.
+6. The FMU tax (issue 39's target): E1 (b) against (a), with the FMI 2.0 FMUs and with their
+   FMI 3.0 twins, the three ways in turn in each repeat, and each median's ratio to (a)'s.
+   ``--only 6`` runs this section alone.
 
 Prints the tables and writes them to bench/RESULTS.md with the machine and the versions. The
 figures belong to the machine that measured them, so RESULTS.md is not committed.
@@ -153,6 +156,32 @@ def closed_loop(repeats, scratch, parts):
         print(f"  closed loop: repeat {k + 1} of {repeats} done", file=sys.stderr)
     return ({name: found.pop(name) for name in list(found) if name not in parts},
             {name: statistics.median(found[name][0]) for name in parts})
+
+
+def _fmu_tax_section(say, repeats):
+    """Section 6: what being an FMU costs E1, FMI 2.0 and the FMI 3.0 twins side by side: (a)
+    plain Python against (b) the master with the two FMUs, Gauss-Seidel, in turn in each repeat."""
+    systems = {fmi: scenario.load(SCENARIO, project_fmus.resolver(fmi=fmi, log=lambda line: None)) for fmi in ("2", "3")}
+    steps = int(round(systems["2"].stop_time / systems["2"].step))
+    ways = {"(a) plain Python, no FMI": lambda: _plain(systems["2"]),
+            "(b) master, FMI 2.0 FMUs": lambda: _recorded_run(systems["2"], "gauss-seidel"),
+            "(b) master, FMI 3.0 twins": lambda: _recorded_run(systems["3"], "gauss-seidel")}
+    times = {name: [] for name in ways}
+    for k in range(repeats):
+        for name, way in ways.items():
+            times[name].append(_seconds(way)[0])
+        print(f"  FMU tax: repeat {k + 1} of {repeats} done", file=sys.stderr)
+    base = statistics.median(times["(a) plain Python, no FMI"])
+    say(f"## 6. The FMU tax: {SCENARIO}, {steps} steps, {repeats} runs of each way in turn")
+    say()
+    say("| way | median per step [us] | min per step [us] | median / (a) | target <= 1.3 |")
+    say("|---|---|---|---|---|")
+    for name, found in times.items():
+        ratio = statistics.median(found) / base
+        target = "-" if name.startswith("(a)") else "yes" if ratio <= 1.3 else "no"
+        say(f"| {name} | {statistics.median(found) / steps * 1e6:.1f} | {min(found) / steps * 1e6:.1f} | "
+            f"{ratio:.2f} | {target} |")
+    say()
 
 
 def _median_seconds(function, repeats):
@@ -418,7 +447,7 @@ def main():
     parser.add_argument("--before", default=BEFORE, help="git revision of the sources before the speed-ups")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "RESULTS.md")
     parser.add_argument("--memory-worker", type=int, help=argparse.SUPPRESS)
-    parser.add_argument("--only", choices=("5",), help="run section 5 alone")
+    parser.add_argument("--only", choices=("5", "6"), help="run section 5 or 6 alone")
     args = parser.parse_args()
     if args.memory_worker is not None:
         return memory_worker(args.memory_worker)
@@ -440,8 +469,9 @@ def main():
     say()
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
-        if args.only == "5":
-            _master_cost_section(say, args.repeats, scratch)
+        if args.only:
+            (_master_cost_section if args.only == "5" else lambda say, repeats, _: _fmu_tax_section(say, repeats))(
+                say, args.repeats, scratch)
             args.out.write_text("\n".join(lines) + "\n")
             return 0
         system = _system()
@@ -536,6 +566,7 @@ def main():
             say(f"- not measured: the sources at {args.before} could not be run ({error})")
         say()
         _master_cost_section(say, args.repeats, scratch)
+        _fmu_tax_section(say, args.repeats)
     args.out.write_text("\n".join(lines) + "\n")
     print(f"written to {args.out}", file=sys.stderr)
     return 0
