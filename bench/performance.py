@@ -20,6 +20,9 @@
 6. The FMU tax (issue 39's target): E1 (b) against (a), with the FMI 2.0 FMUs and with their
    FMI 3.0 twins, the three ways in turn in each repeat, and each median's ratio to (a)'s.
    ``--only 6`` runs this section alone.
+7. A long run's whole command: ``crane-cosim run`` of the same cheap C FMU (its SSP) for 400,000
+   steps of 1 ms, per step, against the master's own cost per step measured as in section 5.
+   ``--only 7`` runs this section alone.
 
 Prints the tables and writes them to bench/RESULTS.md with the machine and the versions. The
 figures belong to the machine that measured them, so RESULTS.md is not committed.
@@ -156,6 +159,35 @@ def closed_loop(repeats, scratch, parts):
         print(f"  closed loop: repeat {k + 1} of {repeats} done", file=sys.stderr)
     return ({name: found.pop(name) for name in list(found) if name not in parts},
             {name: statistics.median(found[name][0]) for name in parts})
+
+
+def _long_run_section(say, repeats, scratch, steps=400_000, h=0.001):
+    """Section 7: a long run's whole command (`crane-cosim run` of the cheap C FMU's SSP, startup,
+    results.csv, metrics and plot.png included) per step, against the master's own cost per step
+    (section 5's way, measured here too)."""
+    fmu = _cheap_fmu(scratch)
+    archive = ssp.write(Master(_cheap_system(fmu, 1000, h)), scratch / "long.ssp", log=lambda line: None)
+    command = [sys.executable, "-m", "cosim.cli", "run", "--system", str(archive), "--stop-time", repr(steps * h),
+               "--step", repr(h), "--out", str(scratch / "long")]
+    whole, own = [], []
+    for k in range(repeats):
+        started = time.perf_counter()
+        subprocess.run(command, check=True, capture_output=True)
+        whole.append((time.perf_counter() - started) / steps)
+        own.append((_ours_cheap(fmu, 2 * 5000, h, scratch / "own.csv") - _ours_cheap(fmu, 5000, h, scratch / "own.csv"))
+                   / 5000)
+        print(f"  long run: repeat {k + 1} of {repeats} done", file=sys.stderr)
+    ratio = statistics.median(whole) / statistics.median(own)
+    say(f"## 7. A long run's whole command: crane-cosim run of tests/all_types (C) for {steps} steps of "
+        f"{h * 1e3:g} ms, medians of {repeats}")
+    say()
+    say("| | per step [us] |")
+    say("|---|---|")
+    say(f"| the whole command (start, run, results.csv, metrics, plot.png) | {statistics.median(whole) * 1e6:.2f} |")
+    say(f"| the master's own cost (section 5's crane-cosim way) | {statistics.median(own) * 1e6:.2f} |")
+    say()
+    say(f"Ratio {ratio:.2f}; target <= 1.5: {'yes' if ratio <= 1.5 else 'no'}.")
+    say()
 
 
 def _fmu_tax_section(say, repeats):
@@ -447,7 +479,7 @@ def main():
     parser.add_argument("--before", default=BEFORE, help="git revision of the sources before the speed-ups")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "RESULTS.md")
     parser.add_argument("--memory-worker", type=int, help=argparse.SUPPRESS)
-    parser.add_argument("--only", choices=("5", "6"), help="run section 5 or 6 alone")
+    parser.add_argument("--only", choices=("5", "6", "7"), help="run section 5, 6 or 7 alone")
     args = parser.parse_args()
     if args.memory_worker is not None:
         return memory_worker(args.memory_worker)
@@ -470,8 +502,9 @@ def main():
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
         if args.only:
-            (_master_cost_section if args.only == "5" else lambda say, repeats, _: _fmu_tax_section(say, repeats))(
-                say, args.repeats, scratch)
+            sections = {"5": _master_cost_section, "6": lambda say, repeats, _: _fmu_tax_section(say, repeats),
+                        "7": _long_run_section}
+            sections[args.only](say, args.repeats, scratch)
             args.out.write_text("\n".join(lines) + "\n")
             return 0
         system = _system()
@@ -567,6 +600,7 @@ def main():
         say()
         _master_cost_section(say, args.repeats, scratch)
         _fmu_tax_section(say, args.repeats)
+        _long_run_section(say, args.repeats, scratch)
     args.out.write_text("\n".join(lines) + "\n")
     print(f"written to {args.out}", file=sys.stderr)
     return 0
