@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 import build_fmus  # noqa: E402
-from test_fmu_state import Unit  # noqa: E402
+from fmi_instance import Unit  # noqa: E402
 
 MODELS = ("CranePlant", "CraneController", "EnergyController", "Trajectory44", "SwingDisturbance",
           "LinearTransformation")

@@ -121,11 +121,53 @@ class Model:
         repr, so a restored model continues bit for bit."""
         if self.SNAPSHOT is None:
             raise Refused(self.NO_SNAPSHOT)
-        return json.dumps({"model": type(self).__name__, "mode": self.mode, "stale": self._stale,
-                           "variables": {v.name: getattr(self, v.name) for v in self.VARIABLES},
-                           "attributes": {name: _encoded(getattr(self, name))
-                                          for name in (*self.SNAPSHOT, *self.SLAVE_SNAPSHOT)}},
+        return self.text_of(self._capture())
+
+    def _kept(self):
+        """The names of what an FMU state holds, the variables first, and a getter of their values."""
+        kept = type(self).__dict__.get("_KEPT")
+        if kept is None:
+            names = (*(v.name for v in self.VARIABLES), *self.SNAPSHOT, *self.SLAVE_SNAPSHOT)
+            kept = type(self)._KEPT = (names, operator.attrgetter(*names))
+        return kept
+
+    def _capture(self):
+        values = self._kept()[1](self)
+        if not all(map(_immutable, values[len(self.VARIABLES):])):
+            raise Refused(f"an attribute of {', '.join(self.SNAPSHOT)} holds a value that can change in place; "
+                          "an FMU state keeps only numbers, texts, None and tuples of them")
+        return self.mode, self._stale, values
+
+    def text_of(self, captured):
+        """``snapshot``'s text of a state ``captured`` (``captured``)."""
+        mode, stale, values = captured
+        names, count = self._kept()[0], len(self.VARIABLES)
+        return json.dumps({"model": type(self).__name__, "mode": mode, "stale": stale,
+                           "variables": dict(zip(names[:count], values[:count])),
+                           "attributes": {name: _encoded(value) for name, value in zip(names[count:], values[count:])}},
                           separators=(",", ":"))
+
+    def captured(self, function):
+        """The FMU state in memory, for the status layer's ``function`` (fmi2GetFMUstate ...) to
+        hold (native/layers/model_calls.c): the values ``snapshot`` writes, as they are. They are
+        numbers, texts, None and tuples, which nothing changes in place, so the layer keeps them
+        without a copy and ``applied`` takes them back without parsing or checking them again:
+        the same values a restore of the snapshot's text gives, to the bit. None, and a refusal
+        logged, where the model cannot save its state."""
+        try:
+            if self.SNAPSHOT is None:
+                raise Refused(self.NO_SNAPSHOT)
+            return self._capture()
+        except Refused as refusal:
+            self.refuse(f"{function}: {refusal}")
+            return None
+
+    def applied(self, captured):
+        """Take back a state ``captured`` (by an instance of this FMU)."""
+        mode, stale, values = captured
+        for name, value in zip(self._kept()[0], values):
+            setattr(self, name, value)
+        self.mode, self._stale = mode, stale
 
     def restore(self, text):
         """Take the FMU state of ``snapshot``'s text. The status layer has checked that the bytes
@@ -391,6 +433,13 @@ def _restorable(value):
     if isinstance(value, dict):
         return set(value) == {"tuple"} and isinstance(value["tuple"], list) and all(map(_restorable, value["tuple"]))
     return value is None or isinstance(value, (int, float, str))
+
+
+def _immutable(value):
+    """Whether ``value`` is a number, a text, None or a tuple of them: what an FMU state keeps."""
+    if type(value) is tuple:
+        return all(map(_immutable, value))
+    return value is None or type(value) in (int, float, str, bool)
 
 
 def _encoded(value):

@@ -447,3 +447,34 @@ def test_every_kind_of_a_restored_value_is_checked():
             model.restore(json.dumps(document))
     model.restore(text)  # the state as it was written is taken
     assert (model.r, model.n, model.b, model.s) == (1.0, 2, False, "a")
+
+
+def test_a_state_that_could_change_in_place_is_refused_at_the_get():
+    """In memory an FMU state keeps the model's values as they are (Model.captured): a SNAPSHOT
+    attribute that holds a list, which a later step could change under the saved state, is refused
+    by name when the state is taken; numbers, texts, None and tuples of them are kept."""
+    from fmu_framework import model
+    from fmu_framework.fmi2 import Fmi2Slave
+    from fmu_framework.variables import Variable
+
+    class Keeper(model.Model):
+        VARIABLES = (Variable("y", "output", "a value", 0.0, "1"),)
+        SNAPSHOT = ("history",)
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.history = []
+
+        def compute_outputs(self):
+            self.y = float(len(self.history))
+
+    keeper = model.fmu_class(Keeper, Fmi2Slave)(instance_name="keeper")
+    assert keeper.captured("fmi2GetFMUstate") is None
+    assert ("fmi2GetFMUstate: an attribute of history holds a value that can change in place"
+            in keeper.log_queue[-1].msg)
+    keeper.history = (1.0, ("two", None), 3)
+    captured = keeper.captured("fmi2GetFMUstate")
+    keeper.history = ()
+    keeper.applied(captured)
+    assert keeper.history == (1.0, ("two", None), 3)
+    assert keeper.text_of(captured) == keeper.snapshot()  # the serialized text of the state in memory

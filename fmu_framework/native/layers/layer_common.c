@@ -17,6 +17,7 @@
 #define _GNU_SOURCE /* dladdr, RTLD_NODELETE, RTLD_NOLOAD */
 #endif
 #include "layer_common.h"
+#include "model_calls.h"
 
 #include <ctype.h>
 #include <errno.h>
@@ -481,14 +482,9 @@ char *copyString(const char *text) {
 #define FORMAT_VERSION 1u
 #define HEADER_BYTES (8 + 4 + 4 + 64 + 64 + 4 * SNAPSHOT_NUMBERS + 8 * SNAPSHOT_NUMBERS + 8)
 
-Snapshot *snapshotNew(int fmi, const char *token, const int integers[], const double reals[], const char *text) {
+static Snapshot *snapshotOf(int fmi, const char *token, const int integers[], const double reals[]) {
     Snapshot *snapshot = (Snapshot *)calloc(1, sizeof(Snapshot));
     if (!snapshot) return NULL;
-    snapshot->size = strlen(text);
-    if (!(snapshot->text = copyString(text))) {
-        free(snapshot);
-        return NULL;
-    }
     snapshot->magic = SNAPSHOT_MAGIC;
     snapshot->fmi = fmi;
     snprintf(snapshot->model, sizeof(snapshot->model), "%s", modelIdentifier);
@@ -496,6 +492,43 @@ Snapshot *snapshotNew(int fmi, const char *token, const int integers[], const do
     memcpy(snapshot->integers, integers, sizeof(snapshot->integers));
     memcpy(snapshot->reals, reals, sizeof(snapshot->reals));
     return snapshot;
+}
+
+Snapshot *snapshotNew(int fmi, const char *token, const int integers[], const double reals[], const char *text) {
+    char *copy = copyString(text);
+    Snapshot *snapshot = copy ? snapshotOf(fmi, token, integers, reals) : NULL;
+    if (!snapshot) {
+        free(copy);
+        return NULL;
+    }
+    snapshotTake(snapshot, copy);
+    return snapshot;
+}
+
+Snapshot *snapshotCaptured(int fmi, const char *token, const int integers[], const double reals[], void *captured,
+                           void (*release)(void *captured)) {
+    Snapshot *snapshot = snapshotOf(fmi, token, integers, reals);
+    if (!snapshot) {
+        release(captured);
+        return NULL;
+    }
+    snapshot->captured = captured;
+    snapshot->release = release;
+    return snapshot;
+}
+
+void snapshotTake(Snapshot *snapshot, char *text) {
+    free(snapshot->text);
+    snapshot->text = text;
+    snapshot->size = strlen(text);
+}
+
+const char *snapshotWritten(Snapshot *snapshot, struct ModelCalls *calls) {
+    if (snapshot->text) return NULL;
+    char *text = calls && snapshot->captured ? modelCapturedText(calls, snapshot->captured) : NULL;
+    if (!text) return "the model could not write this FMU state as text";
+    snapshotTake(snapshot, text);
+    return NULL;
 }
 
 const char *snapshotProblem(const void *pointer, int fmi, const char *token) {
@@ -514,6 +547,7 @@ const char *snapshotProblem(const void *pointer, int fmi, const char *token) {
 void snapshotFree(Snapshot *snapshot) {
     if (!snapshot) return;
     snapshot->magic = 0;
+    if (snapshot->captured) snapshot->release(snapshot->captured);
     free(snapshot->text);
     free(snapshot);
 }

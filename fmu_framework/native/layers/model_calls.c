@@ -57,6 +57,9 @@ static struct {
     Object *(*Object_GetAttr)(Object *, Object *);
     int (*Object_SetAttr)(Object *, Object *, Object *);
     Object *(*Unicode_InternFromString)(const char *);
+    Object *(*Unicode_FromString)(const char *);
+    int (*IsInitialized)(void);
+    Object *none; /* the object None: the address of _Py_NoneStruct, data of the stable ABI */
     Object *(*Number_Float)(Object *);
     Object *(*Bool_FromLong)(long);
     ptrdiff_t (*Tuple_Size)(Object *);
@@ -99,6 +102,8 @@ static int bindPython(void) {
     BIND(Object_GetAttrString, "PyObject_GetAttrString") BIND(Object_Call, "PyObject_Call")
     BIND(Object_GetAttr, "PyObject_GetAttr") BIND(Object_SetAttr, "PyObject_SetAttr")
     BIND(Unicode_InternFromString, "PyUnicode_InternFromString") BIND(Number_Float, "PyNumber_Float")
+    BIND(Unicode_FromString, "PyUnicode_FromString") BIND(IsInitialized, "Py_IsInitialized")
+    BIND(none, "_Py_NoneStruct")
     BIND(Bool_FromLong, "PyBool_FromLong") BIND(Tuple_Size, "PyTuple_Size") BIND(Tuple_GetItem, "PyTuple_GetItem")
     BIND(Object_CallNoArgs, "PyObject_CallNoArgs") BIND(Object_Repr, "PyObject_Repr")
     BIND(Object_IsTrue, "PyObject_IsTrue") BIND(Dict_GetItem, "PyDict_GetItem") BIND(Dict_DelItem, "PyDict_DelItem")
@@ -133,6 +138,7 @@ struct ModelCalls {
     Object *model;             /* the model object */
     Object *get, *set, *step;  /* its bound methods */
     Object *compute, *plan;    /* compute_outputs and native_plan, bound */
+    Object *capture, *apply, *textOf; /* captured, applied and text_of, bound: the FMU state in memory */
     Object *queue;             /* its log_queue, a list of pythonfmu's LogMsg */
     Object *staleName, *modeName, *statusName, *terminateName; /* interned */
     Plan plans[PLANS];
@@ -187,6 +193,9 @@ static void releaseHeld(ModelCalls *calls) {
     drop(calls->step);
     drop(calls->compute);
     drop(calls->plan);
+    drop(calls->capture);
+    drop(calls->apply);
+    drop(calls->textOf);
     drop(calls->queue);
     drop(calls->staleName);
     drop(calls->modeName);
@@ -208,6 +217,9 @@ ModelCalls *modelCallsAdopt(const char *className, const char *getter, const cha
         calls->step = attributeOf(model, "do_step");
         calls->compute = attributeOf(model, "compute_outputs");
         calls->plan = attributeOf(model, "native_plan");
+        calls->capture = attributeOf(model, "captured");
+        calls->apply = attributeOf(model, "applied");
+        calls->textOf = attributeOf(model, "text_of");
         calls->queue = attributeOf(model, "log_queue");
         calls->staleName = py.Unicode_InternFromString("_stale");
         calls->modeName = py.Unicode_InternFromString("mode");
@@ -215,7 +227,8 @@ ModelCalls *modelCallsAdopt(const char *className, const char *getter, const cha
         calls->terminateName = py.Unicode_InternFromString("terminateSimulation");
     }
     ModelCalls *adopted = NULL;
-    if (calls && calls->get && calls->set && calls->step && calls->compute && calls->plan && calls->queue &&
+    if (calls && calls->get && calls->set && calls->step && calls->compute && calls->plan && calls->capture &&
+        calls->apply && calls->textOf && calls->queue &&
         calls->staleName && calls->modeName && calls->statusName && calls->terminateName &&
         py.List_Size(calls->queue) >= 0) {
         adopted = calls;
@@ -531,4 +544,70 @@ int modelStep(ModelCalls *calls, double currentTime, double stepSize, int *termi
     }
     py.GILState_Release(gil);
     return status;
+}
+
+/* ``method``(the one argument, its reference stolen): a new reference or NULL. */
+static Object *callWith(Object *method, Object *argument) {
+    Object *arguments = argument ? py.Tuple_New(1) : NULL;
+    if (!arguments) {
+        drop(argument);
+        return NULL;
+    }
+    py.Tuple_SetItem(arguments, 0, argument);
+    Object *result = py.Object_Call(method, arguments, NULL);
+    py.DecRef(arguments);
+    return result;
+}
+
+int modelCapture(ModelCalls *calls, const char *function, void **captured, const char *what) {
+    GilState gil = py.GILState_Ensure();
+    Object *result = callWith(calls->capture, py.Unicode_FromString(function));
+    int status = result ? 0 : raised(calls, what);
+    *captured = NULL;
+    if (result) {
+        drain(calls);
+        if (result == py.none) {
+            py.DecRef(result);
+            status = 3; /* refused, and said so */
+        } else {
+            *captured = result;
+        }
+    }
+    py.GILState_Release(gil);
+    return status;
+}
+
+int modelApply(ModelCalls *calls, void *captured, const char *what) {
+    GilState gil = py.GILState_Ensure();
+    py.IncRef(captured);
+    Object *result = callWith(calls->apply, captured);
+    int status = result ? 0 : raised(calls, what);
+    if (result) {
+        py.DecRef(result);
+        drain(calls);
+    }
+    py.GILState_Release(gil);
+    return status;
+}
+
+char *modelCapturedText(ModelCalls *calls, void *captured) {
+    GilState gil = py.GILState_Ensure();
+    py.IncRef(captured);
+    Object *text = callWith(calls->textOf, captured);
+    const char *utf8 = text ? py.Unicode_AsUTF8(text) : NULL;
+    char *copy = utf8 ? (char *)malloc(strlen(utf8) + 1) : NULL;
+    if (copy) memcpy(copy, utf8, strlen(utf8) + 1);
+    drop(text);
+    py.Err_Clear();
+    py.GILState_Release(gil);
+    return copy;
+}
+
+void modelCapturedRelease(void *captured) {
+    /* after the interpreter is gone (or this library is being unloaded) the object is left: touching
+       Python then would crash the host */
+    if (!captured || !bindPython() || pythonGone() || !py.IsInitialized()) return;
+    GilState gil = py.GILState_Ensure();
+    py.DecRef(captured);
+    py.GILState_Release(gil);
 }

@@ -40,6 +40,18 @@ int modelGet(ModelCalls *calls, const unsigned int vr[], size_t nvr, double valu
 int modelSet(ModelCalls *calls, const unsigned int vr[], size_t nvr, const double values[], const char *what);
 int modelStep(ModelCalls *calls, double currentTime, double stepSize, int *terminate, const char *what);
 
+/* The FMU state in memory (Model.captured): ``*captured`` a new reference to the model's captured
+   state, 0; 3 (Error) with nothing captured where the model cannot save its state and said why;
+   4 (Fatal) if it raised. ``function`` names the call for the refusal's message. */
+int modelCapture(ModelCalls *calls, const char *function, void **captured, const char *what);
+/* The model takes back a state captured by an instance of this FMU (Model.applied): 0, or Fatal. */
+int modelApply(ModelCalls *calls, void *captured, const char *what);
+/* The text Model.snapshot gives for a captured state (for serializing it), malloc'd; NULL if it
+   cannot be had. */
+char *modelCapturedText(ModelCalls *calls, void *captured);
+/* Lets go of a captured state; nothing once the interpreter is gone. */
+void modelCapturedRelease(void *captured);
+
 #ifndef _WIN32
 #pragma GCC visibility pop
 #endif

@@ -499,13 +499,23 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     if (*FMUstate && snapshotProblem(*FMUstate, 2, guid))
         return refuse(l, "fmi2GetFMUstate", "*FMUstate is neither NULL nor an FMU state of this FMU to overwrite: %s",
                       snapshotProblem(*FMUstate, 2, guid));
-    fmi2ValueReference vr = STATE_REFERENCE;
-    fmi2String text = NULL;
-    fmi2Status status = settle(l, "fmi2GetFMUstate", l->api->GetString(l->inner, &vr, 1, &text));
-    if (status > fmi2Warning) return status;
     const int integers[SNAPSHOT_NUMBERS] = {l->state};
     const double reals[SNAPSHOT_NUMBERS] = {l->startTime, l->time};
-    Snapshot *snapshot = snapshotNew(2, guid, integers, reals, text ? text : "");
+    Snapshot *snapshot;
+    fmi2Status status;
+    if (l->calls) { /* the model's state in memory: its text is written only if it is serialized */
+        void *captured = NULL;
+        status = settle(l, "fmi2GetFMUstate", (fmi2Status)modelCapture(l->calls, "fmi2GetFMUstate", &captured,
+                                                                        "[getString] PyObject_CallMethod"));
+        if (status > fmi2Warning) return status;
+        snapshot = snapshotCaptured(2, guid, integers, reals, captured, modelCapturedRelease);
+    } else {
+        fmi2ValueReference vr = STATE_REFERENCE;
+        fmi2String text = NULL;
+        status = settle(l, "fmi2GetFMUstate", l->api->GetString(l->inner, &vr, 1, &text));
+        if (status > fmi2Warning) return status;
+        snapshot = snapshotNew(2, guid, integers, reals, text ? text : "");
+    }
     if (!snapshot) return refuse(l, "fmi2GetFMUstate", "no memory for the FMU state");
     snapshotFree((Snapshot *)*FMUstate);
     *FMUstate = snapshot;
@@ -516,10 +526,17 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     BEGIN(SetFMUstate, STATE_CALLS)
     const char *problem = snapshotProblem(FMUstate, 2, guid);
     if (problem) return refuse(l, "fmi2SetFMUstate", "%s", problem);
-    const Snapshot *snapshot = (const Snapshot *)FMUstate;
-    fmi2ValueReference vr = STATE_REFERENCE;
-    fmi2String text = snapshot->text;
-    fmi2Status status = settle(l, "fmi2SetFMUstate", l->api->SetString(l->inner, &vr, 1, &text));
+    Snapshot *snapshot = (Snapshot *)FMUstate;
+    fmi2Status status;
+    if (l->calls && snapshot->captured) {
+        status = settle(l, "fmi2SetFMUstate", (fmi2Status)modelApply(l->calls, snapshot->captured,
+                                                                      "[setString] PyObject_CallMethod"));
+    } else {
+        if ((problem = snapshotWritten(snapshot, l->calls))) return refuse(l, "fmi2SetFMUstate", "%s", problem);
+        fmi2ValueReference vr = STATE_REFERENCE;
+        fmi2String text = snapshot->text;
+        status = settle(l, "fmi2SetFMUstate", l->api->SetString(l->inner, &vr, 1, &text));
+    }
     if (status <= fmi2Warning) {
         l->state = snapshot->integers[0];
         l->startTime = snapshot->reals[0];
@@ -544,6 +561,8 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
     const char *problem = snapshotProblem(FMUstate, 2, guid);
     if (problem) return refuse(l, "fmi2SerializedFMUstateSize", "%s", problem);
     if (!size) return refuse(l, "fmi2SerializedFMUstateSize", "size is NULL");
+    if ((problem = snapshotWritten((Snapshot *)FMUstate, l->calls)))
+        return refuse(l, "fmi2SerializedFMUstateSize", "%s", problem);
     *size = snapshotSerializedSize((const Snapshot *)FMUstate);
     return fmi2OK;
 }
@@ -551,7 +570,8 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     BEGIN(SerializeFMUstate, STATE_CALLS)
     const char *problem = snapshotProblem(FMUstate, 2, guid);
-    if (problem) return refuse(l, "fmi2SerializeFMUstate", "%s", problem);
+    if (problem || (problem = snapshotWritten((Snapshot *)FMUstate, l->calls)))
+        return refuse(l, "fmi2SerializeFMUstate", "%s", problem);
     size_t needed = snapshotSerializedSize((const Snapshot *)FMUstate);
     if (!serializedState || size < needed)
         return refuse(l, "fmi2SerializeFMUstate", "serializedState %s %zu bytes; the state needs %zu "

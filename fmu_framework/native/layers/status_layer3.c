@@ -914,13 +914,23 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     if (*FMUState && snapshotProblem(*FMUState, 3, token))
         return refuse(l, "fmi3GetFMUState", "*FMUState is neither NULL nor an FMU state of this FMU to overwrite: %s",
                       snapshotProblem(*FMUState, 3, token));
-    fmi3ValueReference vr = STATE_REFERENCE;
-    fmi3String text = NULL;
-    fmi3Status status = settle(l, "fmi3GetFMUState", l->api->GetString(l->inner, &vr, 1, &text, 1));
-    if (status > fmi3Warning) return status;
     const int integers[SNAPSHOT_NUMBERS] = {l->state, l->discarded, l->stopTimeDefined};
     const double reals[SNAPSHOT_NUMBERS] = {l->startTime, l->stopTime, l->time, l->earliest};
-    Snapshot *snapshot = snapshotNew(3, token, integers, reals, text ? text : "");
+    Snapshot *snapshot;
+    fmi3Status status;
+    if (l->calls) { /* the model's state in memory: its text is written only if it is serialized */
+        void *captured = NULL;
+        status = settle(l, "fmi3GetFMUState", (fmi3Status)modelCapture(l->calls, "fmi3GetFMUState", &captured,
+                                                                        "[getString] PyObject_CallMethod"));
+        if (status > fmi3Warning) return status;
+        snapshot = snapshotCaptured(3, token, integers, reals, captured, modelCapturedRelease);
+    } else {
+        fmi3ValueReference vr = STATE_REFERENCE;
+        fmi3String text = NULL;
+        status = settle(l, "fmi3GetFMUState", l->api->GetString(l->inner, &vr, 1, &text, 1));
+        if (status > fmi3Warning) return status;
+        snapshot = snapshotNew(3, token, integers, reals, text ? text : "");
+    }
     if (!snapshot) return refuse(l, "fmi3GetFMUState", "no memory for the FMU state");
     snapshotFree((Snapshot *)*FMUState);
     *FMUState = snapshot;
@@ -931,10 +941,17 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     BEGIN(SetFMUState, LIVE, ANY)
     const char *problem = snapshotProblem(FMUState, 3, token);
     if (problem) return refuse(l, "fmi3SetFMUState", "%s", problem);
-    const Snapshot *snapshot = (const Snapshot *)FMUState;
-    fmi3ValueReference vr = STATE_REFERENCE;
-    fmi3String text = snapshot->text;
-    fmi3Status status = settle(l, "fmi3SetFMUState", l->api->SetString(l->inner, &vr, 1, &text, 1));
+    Snapshot *snapshot = (Snapshot *)FMUState;
+    fmi3Status status;
+    if (l->calls && snapshot->captured) {
+        status = settle(l, "fmi3SetFMUState", (fmi3Status)modelApply(l->calls, snapshot->captured,
+                                                                      "[setString] PyObject_CallMethod"));
+    } else {
+        if ((problem = snapshotWritten(snapshot, l->calls))) return refuse(l, "fmi3SetFMUState", "%s", problem);
+        fmi3ValueReference vr = STATE_REFERENCE;
+        fmi3String text = snapshot->text;
+        status = settle(l, "fmi3SetFMUState", l->api->SetString(l->inner, &vr, 1, &text, 1));
+    }
     if (status <= fmi3Warning) {
         l->state = snapshot->integers[0];
         l->discarded = snapshot->integers[1];
@@ -963,6 +980,8 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
     const char *problem = snapshotProblem(FMUState, 3, token);
     if (problem) return refuse(l, "fmi3SerializedFMUStateSize", "%s", problem);
     if (!size) return refuse(l, "fmi3SerializedFMUStateSize", "size is NULL");
+    if ((problem = snapshotWritten((Snapshot *)FMUState, l->calls)))
+        return refuse(l, "fmi3SerializedFMUStateSize", "%s", problem);
     *size = snapshotSerializedSize((const Snapshot *)FMUState);
     return fmi3OK;
 }
@@ -971,7 +990,8 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, f
                                  size_t size) {
     BEGIN(SerializeFMUState, LIVE, ANY)
     const char *problem = snapshotProblem(FMUState, 3, token);
-    if (problem) return refuse(l, "fmi3SerializeFMUState", "%s", problem);
+    if (problem || (problem = snapshotWritten((Snapshot *)FMUState, l->calls)))
+        return refuse(l, "fmi3SerializeFMUState", "%s", problem);
     size_t needed = snapshotSerializedSize((const Snapshot *)FMUState);
     if (!serializedState || size < needed)
         return refuse(l, "fmi3SerializeFMUState", "serializedState %s %zu bytes; the state needs %zu "
