@@ -16,14 +16,22 @@ PATIENCE = 30.0
 
 
 @contextmanager
-def _testbed(kind, start_emulator, c_testbed):
-    """The address of a lockstep testbed of ``kind``, "python" or "c"."""
+def _testbed(kind, start_emulator, c_testbed, rig="", watchdog=None):
+    """The address of a testbed of ``kind`` ("python" or "c") whose rig is ``rig``, lockstep, or in
+    real time with a ``watchdog`` [s]; and its counters after it stopped (a dict filled in then)."""
+    counters = {}
     if kind == "python":
-        yield start_emulator().address
+        from testbed.emulator import Settings
+        settings = Settings(clock="lockstep") if watchdog is None else Settings(clock="realtime", watchdog=watchdog)
+        emulator = start_emulator(settings=settings, rig=rig)
+        yield emulator.address, counters
+        counters.update(emulator.counters)
         return
     from c_testbed import running
-    with running(c_testbed, "--clock", "lockstep") as testbed:
-        yield testbed.address
+    clock = ("--clock", "lockstep") if watchdog is None else ("--watchdog", repr(watchdog))
+    with running(c_testbed, *clock, "--rig", rig) as testbed:
+        yield testbed.address, counters
+    counters.update(testbed.counters)
 
 
 def _hello(bridge, address):
@@ -51,7 +59,7 @@ def _first_step(bridge, address, welcome):
 def test_the_first_of_two_reordered_hellos_of_one_bridge_opens_its_session(kind, start_emulator, c_testbed):
     """The bridge tried twice (a HELLO whose WELCOME was slow, then another); the testbed answered
     both, and the first WELCOME to reach the bridge is the first HELLO's: its session is taken up."""
-    with _testbed(kind, start_emulator, c_testbed) as address, \
+    with _testbed(kind, start_emulator, c_testbed) as (address, _), \
             socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as bridge:
         first, second = _hello(bridge, address), _hello(bridge, address)
         welcomes = _welcomes(bridge, 2)
@@ -65,7 +73,7 @@ def test_replayed_hellos_during_a_handshake_do_not_displace_the_bridges_session(
     from an earlier run (nonces this testbed has not seen): each opens a pending session of its
     own, and the bridge's is still there."""
     recorded = [protocol.encode_hello(AUTH, protocol.Hello(os.urandom(protocol.NONCE_SIZE), PATIENCE)) for _ in range(3)]
-    with _testbed(kind, start_emulator, c_testbed) as address, \
+    with _testbed(kind, start_emulator, c_testbed) as (address, _), \
             socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as bridge, \
             socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as attacker:
         honest = _hello(bridge, address)
@@ -80,28 +88,12 @@ def test_replayed_hellos_during_a_handshake_do_not_displace_the_bridges_session(
 
 
 # --- version 3: the rig's name, and the idle limit ----------------------------------------------
-@contextmanager
-def _named(kind, start_emulator, c_testbed, rig):
-    """The address of a lockstep testbed of ``kind`` whose rig is ``rig``, and its counters after it
-    stopped (a dict filled in then)."""
-    counters = {}
-    if kind == "python":
-        emulator = start_emulator(rig=rig)
-        yield emulator.address, counters
-        counters.update(emulator.counters)
-        return
-    from c_testbed import running
-    with running(c_testbed, "--clock", "lockstep", "--rig", rig) as testbed:
-        yield testbed.address, counters
-    counters.update(testbed.counters)
-
-
 @pytest.mark.parametrize("kind", ["python", "c"])
 def test_a_bridge_that_expects_another_rig_is_refused_naming_both(kind, start_emulator, c_testbed):
     """A key copied to two rigs: the bridge told to expect "rig A" refuses "rig B" by name; told
     nothing, it takes any rig and says which one answered."""
     from testbed.link import Link, LinkError
-    with _named(kind, start_emulator, c_testbed, "rig B") as (address, _):
+    with _testbed(kind, start_emulator, c_testbed, rig="rig B") as (address, _):
         wrong = Link(*address, timeout=2.0, retries=1, rig="rig A")
         with pytest.raises(LinkError, match="is the rig 'rig B', not 'rig A' as the bridge's rig parameter says"):
             wrong.handshake()
@@ -124,7 +116,7 @@ def test_commands_withheld_past_the_idle_limit_find_their_session_ended(kind, st
     import time
 
     from testbed.link import Link
-    with _named(kind, start_emulator, c_testbed, "") as (address, counters):
+    with _testbed(kind, start_emulator, c_testbed) as (address, counters):
         bridge = Link(*address, timeout=PATIENCE_TIMEOUT, retries=PATIENCE_RETRIES)
         bridge.handshake()
         assert bridge.idle == 2 * (PATIENCE_RETRIES + 1) * PATIENCE_TIMEOUT
@@ -193,7 +185,7 @@ def test_a_command_sent_long_before_it_arrives_is_dropped_as_late_in_real_time(k
     import time
 
     from testbed.link import Link
-    with _real_time(kind, start_emulator, c_testbed) as (address, counters):
+    with _testbed(kind, start_emulator, c_testbed, watchdog=1.0) as (address, counters):
         bridge = Link(*address, timeout=2.0, retries=1)
         bridge.handshake()
         bridge.exchange(0.005, 1.0, "the first step")
@@ -204,23 +196,6 @@ def test_a_command_sent_long_before_it_arrives_is_dropped_as_late_in_real_time(k
         assert bridge.discarded == 0  # no answer to the late command came before the next step's
         bridge.close()
     assert counters["late"] == 1
-
-
-@contextmanager
-def _real_time(kind, start_emulator, c_testbed):
-    """The address of a real-time testbed of ``kind`` with a watchdog of 1 s, and its counters
-    after it stopped (a dict filled in then)."""
-    counters = {}
-    if kind == "python":
-        from testbed.emulator import Settings
-        emulator = start_emulator(settings=Settings(clock="realtime", watchdog=1.0))
-        yield emulator.address, counters
-        counters.update(emulator.counters)
-        return
-    from c_testbed import running
-    with running(c_testbed, "--watchdog", "1.0") as testbed:
-        yield testbed.address, counters
-    counters.update(testbed.counters)
 
 
 def test_the_receiver_takes_a_commands_delay_against_its_sessions_least():
