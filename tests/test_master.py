@@ -51,3 +51,23 @@ def test_jacobi_lags_gauss_seidel_by_one_step(fmus, tmp_path):
     gs, jacobi = results(tmp_path / "gs" / "results.csv"), results(tmp_path / "jacobi" / "results.csv")
     assert jacobi["controller.F_a"][1] == gs["controller.F_a"][0]
     assert jacobi["controller.F_a"][2] != gs["controller.F_a"][2]
+
+
+def test_an_fmu_written_anew_at_the_same_path_is_read_anew(fmus, tmp_path):
+    """A process reads an FMU archive once per version of the file: what another run loads from
+    the same path after the file was replaced is the new FMU, and a file that can no longer be
+    read is refused again, not served from what was read before."""
+    import shutil
+    from cosim.engine import loading
+    from cosim.system import Component, ConfigurationError
+    path = tmp_path / "component.fmu"
+    shutil.copyfile(fmus["CranePlant"], path)
+    component = Component("c", str(path))
+    assert "theta_dist" in loading.load(component).ports
+    assert "theta_dist" in loading.load(component).ports  # the same version, read once
+    shutil.copyfile(fmus["CraneController"], path)
+    ports = loading.load(component).ports
+    assert "k_p" in ports and "theta_dist" not in ports
+    path.write_bytes(b"not an archive")
+    with pytest.raises(ConfigurationError, match="cannot read FMU"):
+        loading.load(component)

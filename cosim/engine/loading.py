@@ -18,7 +18,7 @@ import fmpy
 from fmpy import read_model_description
 
 from ..system import ConfigurationError, parse_xml
-from . import archive
+from . import archive, scratch
 from .transformations import BASE, SIUnit
 
 #: the FMI 2.0 types a port can have
@@ -84,18 +84,22 @@ class Unit:
         return any(self.depends.values())
 
 
-def load(component, lenient=False):
-    """The ``Unit`` of a component, or a ConfigurationError saying why its FMU cannot run here.
+#: what this process has read of each FMU archive: {scratch.version_of(path): (its member names,
+#: fmpy's model description)}. The checks and fmpy's reading and validation cost a run's start
+#: about 6 ms per FMU (FMI 3.0: 9), the same for every run of a study; a file that changes is
+#: another version, read and checked anew. The oldest are forgotten beyond _READ_LIMIT.
+_READ = {}
+_READ_LIMIT = 64
 
-    ``lenient``: load a model description that fmpy's validation rejects, with a warning in
-    ``Unit.warnings``, as other tools do (the variables are read as declared).
-    """
-    where = f"component {component.name!r}: {component.source}"
+
+def _read(component, where, lenient, warnings):
+    """(member names, fmpy's model description) of a component's FMU, checked (``checked_xml``)
+    and read; ConfigurationError if it cannot be, and a warning in ``warnings`` where
+    ``lenient`` read it without fmpy's validation."""
     xml, names = checked_xml(component.source, where)
     if os.path.isdir(component.source):  # fmpy reads one, but the master runs and records archives
         raise ConfigurationError([f"{where}: a folder; the master runs FMU archives (.fmu): zip the folder's "
                                   "content into one"])
-    warnings = []
     try:
         description = read_model_description(component.source)
     except Exception as error:  # fmpy raises many kinds for a missing or malformed FMU
@@ -109,6 +113,26 @@ def load(component, lenient=False):
             raise ConfigurationError([f"{refusal}; not even without validation: {again}"]) from None
         warnings.append(f"{where}: its model description breaks the FMI standard ({' '.join(str(error).split())}); "
                         "loaded without validation (--lenient)")
+    return names, description
+
+
+def load(component, lenient=False):
+    """The ``Unit`` of a component, or a ConfigurationError saying why its FMU cannot run here.
+
+    ``lenient``: load a model description that fmpy's validation rejects, with a warning in
+    ``Unit.warnings``, as other tools do (the variables are read as declared).
+    """
+    where = f"component {component.name!r}: {component.source}"
+    warnings = []
+    version = scratch.version_of(component.source) if os.path.isfile(component.source) else None
+    if version in _READ:
+        names, description = _READ[version]
+    else:
+        names, description = _read(component, where, lenient, warnings)
+        if version is not None and not warnings:  # what was read leniently is read, and warned of, again
+            _READ[version] = names, description
+            while len(_READ) > _READ_LIMIT:
+                del _READ[next(iter(_READ))]
     if description.fmiVersion not in VERSIONS:
         raise ConfigurationError([f"{where}: an FMI {description.fmiVersion} FMU; this master runs FMI 2.0 and 3.0 "
                                   "co-simulation FMUs"])

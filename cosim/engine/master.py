@@ -25,15 +25,15 @@ import threading
 
 from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.fmi3 import FMU3Slave
 
 from ..system import ConfigurationError
 from . import core, scratch
 from .exchange import DISCARD, KINDS, CallFailed, Exchange
 from .loading import fmu_value, load, output_every
 from .realtime import Late, Pacer, RealTime
+from .slaves import FMU2Slave, FMU3Slave
 from .wiring import transform_of, wire
 
 ALGORITHMS = ("gauss-seidel", "jacobi")

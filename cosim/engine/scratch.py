@@ -16,7 +16,15 @@ import tempfile
 from . import archive
 
 _FOLDERS = []
-_FMUS = {}  # (real path, size, modification time) -> folder
+_FMUS = {}  # version_of(path) -> folder
+
+
+def version_of(path):
+    """What names one version of the file at ``path`` for this process's caches: its real path,
+    device, inode, size and modification and change times [ns] (a file rewritten in place, or
+    another file renamed over it, is another version)."""
+    stat = os.stat(path)
+    return (os.path.realpath(path), stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns)
 
 
 def folder(prefix):
@@ -29,8 +37,7 @@ def folder(prefix):
 def fmu_folder(path):
     """The folder the FMU archive at ``path`` is extracted to, once per version of the file
     (refused as ``archive.extract`` refuses it)."""
-    stat = os.stat(path)
-    key = (os.path.realpath(path), stat.st_size, stat.st_mtime_ns)
+    key = version_of(path)
     if key not in _FMUS:
         _FMUS[key] = archive.extract(path, folder("fmu_"), "FMU")
     return str(_FMUS[key])
