@@ -70,6 +70,7 @@ class Fmi3Slave(Fmi3SlaveBase):
         self.log(message, status=Fmi3Status[status])
 
     def do_step(self, current_time, step_size):
+        # pythonfmu3's own path: the status layer calls advance and sets time itself (model_calls.c)
         if not self.advance(current_time, step_size):
             return _DISCARDED
         self.time = current_time + step_size

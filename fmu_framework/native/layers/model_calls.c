@@ -21,8 +21,12 @@
  * holds for the mode it was made in (the same mode object: another mode, or an equal text made
  * anew by a restored state, goes through the setter and learns its plan).
  *
- * What stays the same: the model's methods called (get_real, set_real, do_step of
- * fmu_framework's slaves, with lists as pythonfmu passes them, value references as C ints), the
+ * A step calls the model's ``advance``, which the slave's do_step is (FMI 2.0) or wraps (FMI 3.0:
+ * do_step also sets the slave's ``time`` and answers an Fmi3StepResult, 1 us of the controller's
+ * step through pythonfmu3's library); here the layer sets ``time`` itself after a completed step.
+ *
+ * What stays the same: the model's methods called (get_real, set_real, advance of
+ * fmu_framework's models, with lists as pythonfmu passes them, value references as C ints), the
  * status they give (a step answered False is fmi2Discard), the messages of the log queue and
  * their order, and a Python exception, which ends the instance with Fatal and the message
  * pythonfmu gives ("Fatal py exception encountered: [doStep] PyObject_CallMethod" and the
@@ -140,10 +144,10 @@ struct ModelCalls {
     Object *compute, *plan;    /* compute_outputs and native_plan, bound */
     Object *capture, *apply, *textOf; /* captured, applied and text_of, bound: the FMU state in memory */
     Object *queue;             /* its log_queue, a list of pythonfmu's LogMsg */
-    Object *staleName, *modeName, *statusName, *terminateName; /* interned */
+    Object *staleName, *modeName; /* interned */
+    Object *clockName;            /* interned: the slave's attribute of the independent variable, or NULL */
     Plan plans[PLANS];
     size_t planCount, nextPlan;
-    int stepResult;            /* do_step answers an Fmi3StepResult (FMI 3.0), not a truth value */
     ModelLog *log;
     void *environment;
 };
@@ -199,12 +203,11 @@ static void releaseHeld(ModelCalls *calls) {
     drop(calls->queue);
     drop(calls->staleName);
     drop(calls->modeName);
-    drop(calls->statusName);
-    drop(calls->terminateName);
+    drop(calls->clockName);
     free(calls);
 }
 
-ModelCalls *modelCallsAdopt(const char *className, const char *getter, const char *setter, int stepResult,
+ModelCalls *modelCallsAdopt(const char *className, const char *getter, const char *setter, const char *clock,
                             ModelLog *log, void *environment) {
     if (!bindPython()) return NULL;
     GilState gil = py.GILState_Ensure();
@@ -214,7 +217,7 @@ ModelCalls *modelCallsAdopt(const char *className, const char *getter, const cha
         calls->model = model;
         calls->get = attributeOf(model, getter);
         calls->set = attributeOf(model, setter);
-        calls->step = attributeOf(model, "do_step");
+        calls->step = attributeOf(model, "advance");
         calls->compute = attributeOf(model, "compute_outputs");
         calls->plan = attributeOf(model, "native_plan");
         calls->capture = attributeOf(model, "captured");
@@ -223,16 +226,14 @@ ModelCalls *modelCallsAdopt(const char *className, const char *getter, const cha
         calls->queue = attributeOf(model, "log_queue");
         calls->staleName = py.Unicode_InternFromString("_stale");
         calls->modeName = py.Unicode_InternFromString("mode");
-        calls->statusName = py.Unicode_InternFromString("status");
-        calls->terminateName = py.Unicode_InternFromString("terminateSimulation");
+        calls->clockName = clock ? py.Unicode_InternFromString(clock) : NULL;
     }
     ModelCalls *adopted = NULL;
     if (calls && calls->get && calls->set && calls->step && calls->compute && calls->plan && calls->capture &&
         calls->apply && calls->textOf && calls->queue &&
-        calls->staleName && calls->modeName && calls->statusName && calls->terminateName &&
+        calls->staleName && calls->modeName && (calls->clockName || !clock) &&
         py.List_Size(calls->queue) >= 0) {
         adopted = calls;
-        adopted->stepResult = stepResult;
         adopted->log = log;
         adopted->environment = environment;
     } else if (calls) {
@@ -509,33 +510,19 @@ int modelSet(ModelCalls *calls, const unsigned int vr[], size_t nvr, const doubl
     return status;
 }
 
-/* The status an Fmi3StepResult gives, and its terminateSimulation into ``*terminate``; -1 with an
-   error set if it has neither. */
-static int stepResultStatus(ModelCalls *calls, Object *result, int *terminate) {
-    Object *status = py.Object_GetAttr(result, calls->statusName);
-    Object *end = status ? py.Object_GetAttr(result, calls->terminateName) : NULL;
-    long value = end ? py.Long_AsLong(status) : -1;
-    int ending = end ? py.Object_IsTrue(end) : -1;
-    drop(status);
-    drop(end);
-    if (value < 0 || value > 4 || ending < 0) return -1;
-    *terminate = ending;
-    return (int)value;
-}
-
-int modelStep(ModelCalls *calls, double currentTime, double stepSize, int *terminate, const char *what) {
+int modelStep(ModelCalls *calls, double currentTime, double stepSize, const char *what) {
     GilState gil = py.GILState_Ensure();
     Object *result = call(calls->step, py.Float_FromDouble(currentTime), py.Float_FromDouble(stepSize));
-    *terminate = 0;
     int status = -1;
     if (result) {
-        if (calls->stepResult) {
-            status = stepResultStatus(calls, result, terminate);
-        } else {
-            int ok = py.Object_IsTrue(result);
-            status = ok < 0 ? -1 : ok ? 0 : 2;
-        }
+        int ok = py.Object_IsTrue(result);
         py.DecRef(result);
+        status = ok < 0 ? -1 : ok ? 0 : 2;
+    }
+    if (status == 0 && calls->clockName) { /* the slave's own do_step does the same after its advance */
+        Object *reached = py.Float_FromDouble(currentTime + stepSize);
+        if (!reached || py.Object_SetAttr(calls->model, calls->clockName, reached) < 0) status = -1;
+        drop(reached);
     }
     if (status < 0) {
         status = raised(calls, what);

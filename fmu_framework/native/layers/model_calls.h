@@ -21,11 +21,13 @@ typedef void ModelLog(void *environment, int status, const char *category, const
    reset that just returned: handed over by fmu_framework.model.Model (``Model._made``), through
    the class ``className`` of the entry module named by resources/slavemodule.txt. ``getter``,
    ``setter`` are the names of its methods for Reals (get_real and set_real; get_float64 and
-   set_float64); ``stepResult`` says that its do_step answers an Fmi3StepResult (FMI 3.0) rather
-   than a truth value; its messages are drained from its ``log_queue``. NULL where it cannot be had
+   set_float64); a step calls its ``advance`` (fmu_framework.model.Model's), and ``clock``, where not
+   NULL, names the attribute in which the slave keeps its independent variable, set to the step's
+   end after a completed step as the slave's do_step does (FMI 3.0's ``time``); its messages are
+   drained from its ``log_queue``. NULL where it cannot be had
    (then the layer forwards every call to pythonfmu, as before). The Python is up; the GIL is
    not held; the caller holds the loading lock. */
-ModelCalls *modelCallsAdopt(const char *className, const char *getter, const char *setter, int stepResult,
+ModelCalls *modelCallsAdopt(const char *className, const char *getter, const char *setter, const char *clock,
                             ModelLog *log, void *environment);
 
 /* Lets go of the model object (nothing if ``calls`` is NULL); the Python is still up. */
@@ -33,12 +35,11 @@ void modelCallsRelease(ModelCalls *calls);
 
 /* A get, a set, a step, as pythonfmu makes them (a get or a set the model has planned is carried
    out here, model_calls.c says how): the status (0 OK, 2 Discard: the step cannot be
-   computed, 4 Fatal: the model raised, said in the log as pythonfmu says it; a step's is the
-   status its Fmi3StepResult gives, and ``*terminate`` whether it asks to end the simulation).
+   computed, 4 Fatal: the model raised, said in the log as pythonfmu says it).
    ``what`` names the call in pythonfmu's terms for that message ("[getReal] PyObject_CallMethod"). */
 int modelGet(ModelCalls *calls, const unsigned int vr[], size_t nvr, double values[], const char *what);
 int modelSet(ModelCalls *calls, const unsigned int vr[], size_t nvr, const double values[], const char *what);
-int modelStep(ModelCalls *calls, double currentTime, double stepSize, int *terminate, const char *what);
+int modelStep(ModelCalls *calls, double currentTime, double stepSize, const char *what);
 
 /* The FMU state in memory (Model.captured): ``*captured`` a new reference to the model's captured
    state, 0; 3 (Error) with nothing captured where the model cannot save its state and said why;

@@ -170,7 +170,7 @@ static void modelLog(void *environment, int status, const char *category, const 
 /* The model object pythonfmu has just made on this thread, for the calls of every step
    (model_calls.c). */
 static void adopt(Layer *l) {
-    l->calls = modelCallsAdopt(modelIdentifier, "get_real", "set_real", 0, modelLog, l);
+    l->calls = modelCallsAdopt(modelIdentifier, "get_real", "set_real", NULL, modelLog, l);
 }
 
 /* fmi2OK if the instance may take ``function`` in its state, else the refusal (fmi2Error). */
@@ -455,9 +455,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     char reason[MAX_MESSAGE];
     if (!stepAllowed(l->time, currentCommunicationPoint, communicationStepSize, NULL, reason, sizeof(reason)))
         return refuse(l, "fmi2DoStep", "%s", reason);
-    int terminate; /* the slave of FMI 2.0 never asks */
     fmi2Status status = settle(l, "fmi2DoStep", l->calls ? (fmi2Status)modelStep(l->calls, currentCommunicationPoint,
-                                                                                 communicationStepSize, &terminate,
+                                                                                 communicationStepSize,
                                                                                  "[doStep] PyObject_CallMethod")
                                              : l->api->DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
                                                               noSetFMUStatePriorToCurrentPoint));

@@ -304,7 +304,7 @@ static void modelLog(void *environment, int status, const char *category, const 
 /* The model object pythonfmu3 has just made on this thread, for the calls of every step
    (model_calls.c). */
 static void adopt(Layer *l) {
-    l->calls = modelCallsAdopt(modelIdentifier, "get_float64", "set_float64", 1, modelLog, l);
+    l->calls = modelCallsAdopt(modelIdentifier, "get_float64", "set_float64", "time", modelLog, l);
 }
 
 /* --- states --- */
@@ -744,14 +744,12 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     /* pythonfmu3 writes only terminateSimulation (if the model's result has it) and lastSuccessfulTime */
     fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
     fmi3Float64 reached = currentCommunicationPoint;
-    int ends = 0;
     fmi3Status status = settle(l, "fmi3DoStep",
                                l->calls ? (fmi3Status)modelStep(l->calls, currentCommunicationPoint, communicationStepSize,
-                                                                &ends, "[doStep] PyObject_CallMethod")
+                                                                "[doStep] PyObject_CallMethod")
                                         : l->api->DoStep(l->inner, currentCommunicationPoint, communicationStepSize,
                                                          noSetFMUStatePriorToCurrentPoint, &event, &terminate, &early,
                                                          &reached));
-    if (ends) terminate = fmi3True;
     if (status <= fmi3Warning) {
         l->time = currentCommunicationPoint + communicationStepSize;
         l->discarded = 0;
