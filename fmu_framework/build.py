@@ -121,7 +121,8 @@ class Version:
     def native_sources(self):
         """The status layer's sources, compiled into one library per platform."""
         return (self.layer, self.layer.with_name(f"inner{self.fmi}.h"), LAYERS / "layer_common.c",
-                LAYERS / "layer_common.h", LAYERS / "model_calls.c", LAYERS / "model_calls.h", RUNTIME / "python_runtime.c", RUNTIME / "python_runtime.h",
+                LAYERS / "layer_common.h", LAYERS / "fmu_state.c", LAYERS / "fmu_state.h", LAYERS / "model_calls.c",
+                LAYERS / "model_calls.h", RUNTIME / "python_runtime.c", RUNTIME / "python_runtime.h",
                 RUNTIME / "exit_guard.c", RUNTIME / "exit_guard.h", RUNTIME / "process.c", RUNTIME / "process.h",
                 RUNTIME / "manifest.c", RUNTIME / "manifest.h", RUNTIME / "sha256.c", RUNTIME / "sha256.h",
                 self.remote, BOUNDARY / "remote.c", BOUNDARY / "remote.h", BOUNDARY / "channel.c",

@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 import textwrap
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +134,22 @@ def _serialized(unit):
     data = bytes(unit.slave.serializeFMUState(state) if fmi3 else unit.slave.serializeFMUstate(state))
     (unit.slave.freeFMUState if fmi3 else unit.slave.freeFMUstate)(state)
     return data
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_a_serialized_state_ends_in_zlibs_crc_32_of_its_bytes(units, fmi):
+    """The format's checksum is the CRC-32 of zlib (and of zip and PNG), computed here by zlib
+    itself: states of several lengths, so that each remainder of the layer's eight bytes at a
+    time is met."""
+    plant, controller = units(fmi)
+    lengths = set()
+    for k in range(12):
+        for unit in (plant, controller):
+            data = _serialized(unit)
+            assert data[-4:] == zlib.crc32(data[:-4]).to_bytes(4, "little")
+            lengths.add(len(data) % 8)
+        run(plant, controller, k, k + 1, "gauss-seidel")
+    assert len(lengths) >= 4
 
 
 def _still_usable(plant, controller):

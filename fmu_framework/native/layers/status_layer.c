@@ -36,8 +36,9 @@
 #include <string.h>
 
 #include "inner2.h"
-#include "model_calls.h"
+#include "fmu_state.h"
 #include "layer_common.h"
+#include "model_calls.h"
 
 #define MAX_CATEGORIES 16
 

@@ -60,8 +60,9 @@
 #include <string.h>
 
 #include "inner3.h"
-#include "model_calls.h"
+#include "fmu_state.h"
 #include "layer_common.h"
+#include "model_calls.h"
 
 #define MAX_CATEGORIES 16
 /* the layer's messages to the model; the numbers of fmu_framework/fmi3.py */
