@@ -124,16 +124,29 @@ class Model:
         return self.text_of(self._capture())
 
     def _kept(self):
-        """The names of what an FMU state holds, the variables first, and a getter of their values."""
+        """The names of what an FMU state holds, the variables first, and a getter of their values
+        from the instance's __dict__, where each is an attribute of its own."""
         kept = type(self).__dict__.get("_KEPT")
         if kept is None:
             names = (*(v.name for v in self.VARIABLES), *self.SNAPSHOT, *self.SLAVE_SNAPSHOT)
-            kept = type(self)._KEPT = (names, operator.attrgetter(*names))
+            # a state is put back into the instance's __dict__ (``_put``): no name may be a property
+            managed = [name for name in names for cls in type(self).__mro__ if hasattr(cls.__dict__.get(name), "__set__")]
+            if managed:
+                raise TypeError(f"{type(self).__name__}: {', '.join(managed)} of its FMU state is managed by its class "
+                                "(a property or another descriptor); an FMU state keeps plain attributes")
+            kept = type(self)._KEPT = (names, operator.itemgetter(*names))
         return kept
 
+    def _put(self, values):
+        """Put the values of what an FMU state holds (``_kept``'s order) back into the instance."""
+        self.__dict__.update(zip(self._kept()[0], values))
+
     def _capture(self):
-        values = self._kept()[1](self)
-        if not all(map(_immutable, values[len(self.VARIABLES):])):
+        try:
+            values = self._kept()[1](self.__dict__)
+        except KeyError as missing:
+            raise Refused(f"{missing.args[0]} of its FMU state is not set") from None
+        if not _immutable(values[len(self.VARIABLES):]):
             raise Refused(f"an attribute of {', '.join(self.SNAPSHOT)} holds a value that can change in place; "
                           "an FMU state keeps only numbers, texts, None and tuples of them")
         return self.mode, self._stale, values
@@ -165,8 +178,7 @@ class Model:
     def applied(self, captured):
         """Take back a state ``captured`` (by an instance of this FMU)."""
         mode, stale, values = captured
-        for name, value in zip(self._kept()[0], values):
-            setattr(self, name, value)
+        self._put(values)
         self.mode, self._stale = mode, stale
 
     def restore(self, text):
@@ -207,10 +219,7 @@ class Model:
         if state["mode"] not in MODES or not isinstance(state["stale"], bool):
             raise Refused(f"the FMU state gives the mode {_excerpt(state['mode'])} and stale "
                           f"{_excerpt(state['stale'])}; expected one of {', '.join(MODES)} and true or false")
-        for name, value in variables.items():
-            setattr(self, name, value)
-        for name in kept:
-            setattr(self, name, _decoded(attributes[name]))
+        self._put((*(variables[v.name] for v in self.VARIABLES), *(_decoded(attributes[name]) for name in kept)))
         self.mode, self._stale = state["mode"], state["stale"]
 
     def offered_state(self, function):
@@ -435,11 +444,17 @@ def _restorable(value):
     return value is None or isinstance(value, (int, float, str))
 
 
+_ATOMS = frozenset((int, float, str, bool, type(None)))
+
+
 def _immutable(value):
     """Whether ``value`` is a number, a text, None or a tuple of them: what an FMU state keeps."""
-    if type(value) is tuple:
-        return all(map(_immutable, value))
-    return value is None or type(value) in (int, float, str, bool)
+    if type(value) is not tuple:
+        return type(value) in _ATOMS
+    for item in value:  # a call only for an item that is no number, text or None
+        if type(item) not in _ATOMS and not _immutable(item):
+            return False
+    return True
 
 
 def _encoded(value):

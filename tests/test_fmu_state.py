@@ -495,3 +495,15 @@ def test_a_state_that_could_change_in_place_is_refused_at_the_get():
     keeper.applied(captured)
     assert keeper.history == (1.0, ("two", None), 3)
     assert keeper.text_of(captured) == keeper.snapshot()  # the serialized text of the state in memory
+    keeper.history = ((1.0, [2.0]),)  # a list deeper in a tuple
+    assert keeper.captured("fmi2GetFMUstate") is None
+    del keeper.history
+    assert keeper.captured("fmi2GetFMUstate") is None
+    assert "fmi2GetFMUstate: history of its FMU state is not set" in keeper.log_queue[-1].msg
+
+    class Managed(Keeper):
+        """A state attribute that the class manages cannot be put back into the instance's __dict__."""
+        history = property(lambda self: (), lambda self, value: None)
+
+    with pytest.raises(TypeError, match="history of its FMU state is managed by its class"):
+        model.fmu_class(Managed, Fmi2Slave)(instance_name="managed").captured("fmi2GetFMUstate")
