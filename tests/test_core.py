@@ -6,11 +6,12 @@ FMUs of every type the core exchanges, with transformations, an FMU that ends th
 itself and one whose step fails. What the core does not do runs in the Python loop, for a reason
 it names.
 """
+import numpy as np
 import pytest
 
 from c_fmus import ALL_TYPES3, all_types_without_strings, c_fmu
 from cosim import scenario
-from cosim.engine import core
+from cosim.engine import core, recording
 from cosim.engine.master import Master, StepFailure
 from cosim.engine.recording import CsvRecorder
 from cosim.engine.transformations import Hop, Linear, Mapping
@@ -28,7 +29,20 @@ def both(system, tmp_path, algorithm="gauss-seidel", base_dir=scenario.SCENARIOS
             master.run(recorder, compiled=compiled)
         found.append(path.read_bytes())
         masters.append(master)
+        _kept_as_read(recorder, path)
     return found[0], found[1], masters
+
+
+def _kept_as_read(recorder, path):
+    """What the recorder kept of its rows is what reading its file back gives, to the bit; with a
+    text column it keeps nothing, and the file is read."""
+    kept, read = recorder.table(), recording.read(path)
+    if kept is None:
+        assert any(column.dtype.kind == "U" for column in read.values())
+        return
+    assert list(kept) == list(read)
+    for name, column in read.items():
+        assert column.tobytes() == np.ascontiguousarray(kept[name]).tobytes(), name
 
 
 @pytest.fixture(scope="module")
