@@ -70,3 +70,26 @@ def test_a_long_run_looks_as_with_every_point_and_keeps_its_spikes():
         near = (slice(row - 2, row + 3), slice(column - 2, column + 3))
         for image in (every, thinned):
             assert np.any(image[near] < 200), (spike, row, column)  # ink at the peak
+
+
+def test_a_figure_drawn_in_the_drawing_process_is_the_one_drawn_here(tmp_path):
+    """The runner draws plot.png in a process of its own (cosim/paper/drawing.py), started with the
+    run so that matplotlib's import goes on beside it: the same bytes as the figure drawn in this
+    process, for a run with the crane's metric roles and one without."""
+    from cosim.paper import drawing
+    t, y = _walk(50_000)
+    results = {"time": t, "plant.x": y / 100, "plant.theta": np.sin(t) / 10, "controller.F_a": y, "x_d": t * 0 + 0.6}
+    roles = {"position": "plant.x", "angle": "plant.theta", "force": "controller.F_a", "target": "x_d"}
+    for case, job_roles in (("roles", roles), ("columns", None)):
+        here, there = tmp_path / f"{case}-here.png", tmp_path / f"{case}-there.png"
+        plots.run_plot(results, job_roles, "walk", "a random walk", here)
+        drawing.Drawer().draw(results, job_roles, "walk", "a random walk", there)
+        assert there.read_bytes() == here.read_bytes(), case
+
+
+def test_a_figure_that_cannot_be_drawn_is_refused_with_what_the_drawing_process_said(tmp_path):
+    from cosim.paper import drawing
+    results = {"time": np.arange(3.0), "a.y": np.arange(3.0)}
+    missing = tmp_path / "no such folder" / "plot.png"
+    with pytest.raises(RuntimeError, match="could not be drawn .*No such file or directory"):
+        drawing.Drawer().draw(results, None, "s", "", missing)

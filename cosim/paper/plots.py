@@ -69,11 +69,11 @@ def overlay(runs, roles, title, path):
     figure.savefig(path, dpi=DPI)
 
 
-def run_plot(results, roles, system, path, types=None):
-    """The figure of one run; a system without metric roles gets every recorded Real column
-    (``types``: {column: FMI type}; without it, every column of numbers)."""
+def run_plot(results, roles, name, description, path, types=None):
+    """The figure of one run of the system ``name``; a system without metric roles gets every
+    recorded Real column (``types``: {column: FMI type}; without it, every column of numbers)."""
     if roles:
-        overlay([(system.name, results)], roles, system.description or system.name, path)
+        overlay([(name, results)], roles, description or name, path)
         return
     names = [n for n in results if n != "time" and results[n].dtype.kind == "f" and (types or {}).get(n, "Real") == "Real"]
     figure, axis = subplots(figsize=(8, 4))

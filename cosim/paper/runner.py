@@ -11,7 +11,7 @@ from ..engine import recording, states
 from ..engine.master import Master, StepFailure
 from ..engine.recording import CsvRecorder
 from ..system import ConfigurationError
-from . import metrics, plots
+from . import drawing, metrics
 
 
 class RunFailed(RuntimeError):
@@ -104,6 +104,19 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     settings = _settings(system, master, algorithm, command)
     # how the run is made, before its first row: a watcher (crane-cosim watch) reads it
     (out_dir / "run.json").write_text(json.dumps(settings, indent=2) + "\n")
+    # matplotlib's import in a process of its own, beside the run (cosim/paper/drawing.py)
+    drawer = drawing.Drawer() if plot else None
+    try:
+        summary = _recorded(master, system, out_dir, settings, roles, progress, saving, starting, drawer)
+    except BaseException:
+        if drawer:
+            drawer.cancel()
+        raise
+    return summary
+
+
+def _recorded(master, system, out_dir, settings, roles, progress, saving, starting, drawer):
+    """The run into results.csv, then metrics.json and (``drawer``) plot.png; the metrics."""
     results_path = out_dir / "results.csv"
     with CsvRecorder(results_path, master.columns()) as recorder:
         try:
@@ -117,7 +130,7 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
         except OSError as error:  # e.g. the disk filled up while results.csv grew
             raise RunFailed(f"{system.name}: the run stopped: {error}\nthe {recorder.written()} rows before it are in "
                             f"{results_path}") from None
-    results = recording.read(results_path)
+    results = recorder.table() or recording.read(results_path)
     # with a coarser output the metrics are those of the recorded rows (F_a held over each interval)
     summary = metrics.from_results(results, roles, system.step * master.output_every) if roles else None
     if master.real_time:
@@ -126,6 +139,6 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
         # an FMU ended the simulation (fmi2Terminated): a normal end, at its time
         summary = {**(summary or {}), "ended": {"component": master.ended[0], "time": master.ended[1]}}
     (out_dir / "metrics.json").write_text(json.dumps({**(summary or {}), "settings": settings}, indent=2) + "\n")
-    if plot:
-        plots.run_plot(results, roles, system, out_dir / "plot.png", master.column_types())
+    if drawer:
+        drawer.draw(results, roles, system.name, system.description, out_dir / "plot.png", master.column_types())
     return summary
