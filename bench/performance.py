@@ -21,7 +21,8 @@
    FMI 3.0 twins, the three ways in turn in each repeat, and each median's ratio to (a)'s.
    ``--only 6`` runs this section alone.
 7. A long run's whole command: ``crane-cosim run`` of the same cheap C FMU (its SSP) for 400,000
-   steps of 1 ms, per step, against the master's own cost per step measured as in section 5.
+   steps of 1 ms, per step, against the master's own cost per step measured as in section 5; its
+   CPU time, and the cost of its steps beyond the command's start (400,000 against 200,000).
    ``--only 7`` runs this section alone.
 
 Prints the tables and writes them to bench/RESULTS.md with the machine and the versions. The
@@ -164,29 +165,50 @@ def closed_loop(repeats, scratch, parts):
 def _long_run_section(say, repeats, scratch, steps=400_000, h=0.001):
     """Section 7: a long run's whole command (`crane-cosim run` of the cheap C FMU's SSP, startup,
     results.csv, metrics and plot.png included) per step, against the master's own cost per step
-    (section 5's way, measured here too)."""
+    (section 5's way, measured here too); and what the command's steps cost beyond its start (the
+    command of ``steps`` against that of half as many), and its CPU time (plot.png is drawn in a
+    process of its own beside the run)."""
+    import resource
     fmu = _cheap_fmu(scratch)
     archive = ssp.write(Master(_cheap_system(fmu, 1000, h)), scratch / "long.ssp", log=lambda line: None)
-    command = [sys.executable, "-m", "cosim.cli", "run", "--system", str(archive), "--stop-time", repr(steps * h),
-               "--step", repr(h), "--out", str(scratch / "long")]
-    whole, own = [], []
-    for k in range(repeats):
+
+    def command(n):
+        """(wall time, CPU time of the command and its children) [s] of the command for n steps."""
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         started = time.perf_counter()
-        subprocess.run(command, check=True, capture_output=True)
-        whole.append((time.perf_counter() - started) / steps)
+        subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--system", str(archive), "--stop-time",
+                        repr(n * h), "--step", repr(h), "--out", str(scratch / "long")], check=True, capture_output=True)
+        wall = time.perf_counter() - started
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+    whole, half, cpu, own = [], [], [], []
+    for k in range(repeats):
+        wall, used = command(steps)
+        whole.append(wall / steps)
+        cpu.append(used / steps)
+        half.append(command(steps // 2)[0])
         own.append((_ours_cheap(fmu, 2 * 5000, h, scratch / "own.csv") - _ours_cheap(fmu, 5000, h, scratch / "own.csv"))
                    / 5000)
         print(f"  long run: repeat {k + 1} of {repeats} done", file=sys.stderr)
-    ratio = statistics.median(whole) / statistics.median(own)
+    master = statistics.median(own)
+    ratio = statistics.median(whole) / master
+    beyond = (statistics.median(whole) * steps - statistics.median(half)) / (steps - steps // 2)
     say(f"## 7. A long run's whole command: crane-cosim run of tests/all_types (C) for {steps} steps of "
         f"{h * 1e3:g} ms, medians of {repeats}")
     say()
-    say("| | per step [us] |")
-    say("|---|---|")
-    say(f"| the whole command (start, run, results.csv, metrics, plot.png) | {statistics.median(whole) * 1e6:.2f} |")
-    say(f"| the master's own cost (section 5's crane-cosim way) | {statistics.median(own) * 1e6:.2f} |")
+    say("| | per step [us] | / the master's own |")
+    say("|---|---|---|")
+    say(f"| the whole command (start, run, results.csv, metrics, plot.png), wall | {statistics.median(whole) * 1e6:.2f} | "
+        f"{ratio:.2f} |")
+    say(f"| the whole command, CPU of all its processes | {statistics.median(cpu) * 1e6:.2f} | "
+        f"{statistics.median(cpu) / master:.2f} |")
+    say(f"| the command's steps beyond its start ({steps // 2} to {steps} steps), wall | {beyond * 1e6:.2f} | "
+        f"{beyond / master:.2f} |")
+    say(f"| the master's own cost (section 5's crane-cosim way) | {master * 1e6:.2f} | 1.00 |")
     say()
-    say(f"Ratio {ratio:.2f}; target <= 1.5: {'yes' if ratio <= 1.5 else 'no'}.")
+    say(f"Ratio {ratio:.2f}; target <= 1.5: {'yes' if ratio <= 1.5 else 'no'}. The start (Python, imports, the FMU, "
+        f"the figure's drawing) is {(statistics.median(whole) * steps - beyond * steps):.2f} s.")
     say()
 
 
