@@ -175,6 +175,15 @@ class Model:
             self.refuse(f"{function}: {refusal}")
             return None
 
+    def native_state(self):
+        """What an FMU state in memory holds, for the status layer to take and give back itself
+        (native/layers/model_calls.c) as ``captured`` and ``applied`` do: (the names in
+        ``captured``'s order, the index of the first that is not a variable), the values being the
+        instance's own attributes in its __dict__. None where the model cannot save its state."""
+        if self.SNAPSHOT is None:
+            return None
+        return tuple(sys.intern(name) for name in self._kept()[0]), len(self.VARIABLES)
+
     def applied(self, captured):
         """Take back a state ``captured`` (by an instance of this FMU)."""
         mode, stale, values = captured

@@ -140,7 +140,8 @@ def test_repeated_gets_and_sets_are_answered_by_the_layer_and_refusals_by_the_mo
 
 def _operations(seed, count=400):
     """A seeded sequence of what an importer does with a controller: sets of its inputs (now and
-    then a value it must refuse), gets of its outputs, steps."""
+    then a value it must refuse), gets of its outputs, steps, and saving its FMU state and going
+    back to the last one saved."""
     import random
     draw = random.Random(seed)
     inputs, outputs = ("x", "x_dot", "theta", "theta_dot", "x_d"), ("F_a", "F", "x", "theta")
@@ -151,18 +152,33 @@ def _operations(seed, count=400):
             values = [draw.choice((math.nan, math.inf, 2e4)) if draw.random() < 0.05 else draw.uniform(-2, 2)
                       for _ in names]
             yield "set", names, values
-        elif kind < 0.85:
+        elif kind < 0.8:
             yield "get", draw.sample(outputs, draw.randint(1, 3)), None
+        elif kind < 0.85:
+            yield "save" if kind < 0.825 else "restore", None, None
         else:
             yield "step", None, None
+
+
+#: bytes of a serialized FMU state before the model's text (docs/importing.md, "FMU state")
+_HEADER = 200
+
+
+def _state_now(fmu, direct):
+    """The FMU's state now, whose model text (serialized) is the model class's snapshot."""
+    fmi3 = fmu.fmi == "3"
+    state = fmu.slave.getFMUState() if fmi3 else fmu.slave.getFMUstate()
+    data = bytes(fmu.slave.serializeFMUState(state) if fmi3 else fmu.slave.serializeFMUstate(state))
+    assert data[_HEADER:-4].decode() == direct.snapshot()
+    return state
 
 
 @pytest.mark.parametrize("fmi", ["2", "3"])
 def test_the_layers_plans_answer_every_call_as_the_model_classes_do(fmus, fmus3, fmi):
     """Two implementations of the same calls: the FMU through fmpy (the layer's plans, the model's
     methods where there is none) and the model class in this process called directly (its own
-    plans and checks). A seeded mix of sets, refusals, gets and steps gives the same statuses,
-    values to the bit and messages."""
+    plans and checks). A seeded mix of sets, refusals, gets, steps and FMU states saved and gone
+    back to gives the same statuses, values to the bit, messages and states."""
     from fmu_controller.crane_controller import CraneController
     from fmu_framework.model import fmu_class
     if fmi == "2":
@@ -178,7 +194,7 @@ def test_the_layers_plans_answer_every_call_as_the_model_classes_do(fmus, fmus3,
     fmu.start()
     direct.enter_initialization_mode()
     direct.exit_initialization_mode()
-    k = 0
+    k, saved, restored = 0, [], 0
     for operation, names, values in _operations(seed=int(fmi)):
         if operation == "set":
             before = len(fmu.log)
@@ -193,9 +209,17 @@ def test_the_layers_plans_answer_every_call_as_the_model_classes_do(fmus, fmus3,
             assert (status, fmu.log[before:]) == ((3, said) if said else (0, [])), (names, values)
         elif operation == "get":
             assert list(get([refs[n] for n in names])) == direct_get([refs[n] for n in names]), names
-        else:
+        elif operation == "save":  # the layer takes the state itself (Model.native_state), the class by captured
+            saved.append((_state_now(fmu, direct), direct.captured("get"), k))
+        elif operation == "restore" and saved:
+            state, captured, k = saved[-1]
+            fmu.slave.setFMUState(state) if fmi == "3" else fmu.slave.setFMUstate(state)
+            direct.applied(captured)
+            restored += 1
+            _state_now(fmu, direct)  # every value given back, as the class's applied gives it back
+        elif operation == "step":
             fmu.step(k)
             direct.do_step(k * 0.005, 0.005)
             k += 1
-    assert k > 20
+    assert k > 20 and len(saved) > 3 and restored > 3
     fmu.slave.freeInstance()

@@ -82,6 +82,10 @@ static struct {
     ptrdiff_t (*List_Size)(Object *);
     int (*List_SetSlice)(Object *, ptrdiff_t, ptrdiff_t, Object *);
     Object *(*Long_FromLong)(long);
+    Object *(*Object_Type)(Object *);
+    int (*Dict_SetItem)(Object *, Object *, Object *);
+    /* the types an FMU state keeps (data of the stable ABI) */
+    Object *floatType, *longType, *unicodeType, *boolType, *tupleType;
     Object *(*Long_FromUnsignedLong)(unsigned long);
     long (*Long_AsLong)(Object *);
     Object *(*Float_FromDouble)(double);
@@ -118,6 +122,9 @@ static int bindPython(void) {
     BIND(Float_FromDouble, "PyFloat_FromDouble") BIND(Float_AsDouble, "PyFloat_AsDouble")
     BIND(Unicode_AsUTF8, "PyUnicode_AsUTF8") BIND(Err_Occurred, "PyErr_Occurred") BIND(Err_Fetch, "PyErr_Fetch")
     BIND(Err_Clear, "PyErr_Clear") BIND(IncRef, "Py_IncRef") BIND(DecRef, "Py_DecRef")
+    BIND(Object_Type, "PyObject_Type") BIND(Dict_SetItem, "PyDict_SetItem") BIND(floatType, "PyFloat_Type")
+    BIND(longType, "PyLong_Type") BIND(unicodeType, "PyUnicode_Type") BIND(boolType, "PyBool_Type")
+    BIND(tupleType, "PyTuple_Type")
 #undef BIND
     py.bound = 1;
     return 1;
@@ -144,6 +151,8 @@ struct ModelCalls {
     Object *compute, *plan;    /* compute_outputs and native_plan, bound */
     Object *capture, *apply, *textOf; /* captured, applied and text_of, bound: the FMU state in memory */
     Object *queue;             /* its log_queue, a list of pythonfmu's LogMsg */
+    Object *stateNames, *dict; /* Model.native_state's names, and the instance's __dict__; NULL: none */
+    ptrdiff_t stateFirst;      /* the index of the first name that is not a variable */
     Object *staleName, *modeName; /* interned */
     Object *clockName;            /* interned: the slave's attribute of the independent variable, or NULL */
     Plan plans[PLANS];
@@ -158,6 +167,27 @@ static Object *attributeOf(Object *object, const char *name) {
 
 static void drop(Object *object) {
     if (object) py.DecRef(object);
+}
+
+/* Model.native_state: the names of what the model's FMU state holds in its __dict__, which
+   modelCapture and modelApply then take and give back here. Nothing where the model has none (or
+   says it wrongly): then Model.captured and Model.applied do it, and say what is wrong. */
+static void adoptState(ModelCalls *calls) {
+    Object *method = attributeOf(calls->model, "native_state");
+    Object *state = method ? py.Object_CallNoArgs(method) : NULL;
+    drop(method);
+    if (state && state != py.none && py.Tuple_Size(state) == 2) {
+        Object *names = py.Tuple_GetItem(state, 0); /* borrowed */
+        long first = py.Long_AsLong(py.Tuple_GetItem(state, 1));
+        calls->dict = attributeOf(calls->model, "__dict__");
+        if (calls->dict && py.Tuple_Size(names) > 0 && first >= 0 && first <= py.Tuple_Size(names)) {
+            py.IncRef(names);
+            calls->stateNames = names;
+            calls->stateFirst = first;
+        }
+    }
+    drop(state);
+    py.Err_Clear();
 }
 
 /* The model object handed over on this thread (a new reference), or NULL with no error set. */
@@ -204,6 +234,8 @@ static void releaseHeld(ModelCalls *calls) {
     drop(calls->staleName);
     drop(calls->modeName);
     drop(calls->clockName);
+    drop(calls->stateNames);
+    drop(calls->dict);
     free(calls);
 }
 
@@ -227,6 +259,7 @@ ModelCalls *modelCallsAdopt(const char *className, const char *getter, const cha
         calls->staleName = py.Unicode_InternFromString("_stale");
         calls->modeName = py.Unicode_InternFromString("mode");
         calls->clockName = clock ? py.Unicode_InternFromString(clock) : NULL;
+        adoptState(calls);
     }
     ModelCalls *adopted = NULL;
     if (calls && calls->get && calls->set && calls->step && calls->compute && calls->plan && calls->capture &&
@@ -546,8 +579,58 @@ static Object *callWith(Object *method, Object *argument) {
     return result;
 }
 
+/* Whether an FMU state keeps ``value`` as it is, here: a number, a text, None, or (``depth`` 1) a
+   tuple of them. For anything else Model.captured decides (deeper tuples) or refuses by name. */
+static int keptHere(Object *value, int depth) {
+    if (value == py.none) return 1;
+    Object *type = py.Object_Type(value);
+    drop(type); /* a type outlives its instance: only its address is compared */
+    if (type == py.floatType || type == py.longType || type == py.unicodeType || type == py.boolType) return 1;
+    if (type != py.tupleType || depth == 0) return 0;
+    for (ptrdiff_t i = 0, n = py.Tuple_Size(value); i < n; i++)
+        if (!keptHere(py.Tuple_GetItem(value, i), depth - 1)) return 0;
+    return 1;
+}
+
+/* What Model.captured gives, (mode, stale, values), made here; NULL with no error set where the
+   model is to take it itself. */
+static Object *capturedHere(ModelCalls *calls) {
+    if (!calls->stateNames) return NULL;
+    ptrdiff_t n = py.Tuple_Size(calls->stateNames);
+    Object *values = py.Tuple_New(n);
+    for (ptrdiff_t i = 0; values && i < n; i++) {
+        Object *value = py.Dict_GetItem(calls->dict, py.Tuple_GetItem(calls->stateNames, i)); /* borrowed */
+        if (!value || (i >= calls->stateFirst && !keptHere(value, 1))) {
+            py.DecRef(values);
+            values = NULL;
+            break;
+        }
+        py.IncRef(value);
+        py.Tuple_SetItem(values, i, value); /* stolen */
+    }
+    Object *mode = values ? py.Object_GetAttr(calls->model, calls->modeName) : NULL;
+    Object *stale = mode ? py.Object_GetAttr(calls->model, calls->staleName) : NULL;
+    Object *captured = stale ? py.Tuple_New(3) : NULL;
+    if (!captured) {
+        drop(values);
+        drop(mode);
+        drop(stale);
+        py.Err_Clear();
+        return NULL;
+    }
+    py.Tuple_SetItem(captured, 0, mode);
+    py.Tuple_SetItem(captured, 1, stale);
+    py.Tuple_SetItem(captured, 2, values);
+    return captured;
+}
+
 int modelCapture(ModelCalls *calls, const char *function, void **captured, const char *what) {
     GilState gil = py.GILState_Ensure();
+    *captured = capturedHere(calls);
+    if (*captured) {
+        py.GILState_Release(gil);
+        return 0;
+    }
     Object *result = callWith(calls->capture, py.Unicode_FromString(function));
     int status = result ? 0 : raised(calls, what);
     *captured = NULL;
@@ -564,8 +647,33 @@ int modelCapture(ModelCalls *calls, const char *function, void **captured, const
     return status;
 }
 
+/* What Model.applied does, done here: 1; 0 (no error set) where the model is to do it, -1 if
+   Python failed (memory). */
+static int appliedHere(ModelCalls *calls, Object *captured) {
+    if (!calls->stateNames) return 0;
+    ptrdiff_t n = py.Tuple_Size(calls->stateNames);
+    Object *values = py.Tuple_Size(captured) == 3 ? py.Tuple_GetItem(captured, 2) : NULL;
+    if (!values || py.Tuple_Size(values) != n) {
+        py.Err_Clear();
+        return 0;
+    }
+    for (ptrdiff_t i = 0; i < n; i++)
+        if (py.Dict_SetItem(calls->dict, py.Tuple_GetItem(calls->stateNames, i), py.Tuple_GetItem(values, i)) < 0)
+            return -1;
+    if (py.Object_SetAttr(calls->model, calls->modeName, py.Tuple_GetItem(captured, 0)) < 0 ||
+        py.Object_SetAttr(calls->model, calls->staleName, py.Tuple_GetItem(captured, 1)) < 0)
+        return -1;
+    return 1;
+}
+
 int modelApply(ModelCalls *calls, void *captured, const char *what) {
     GilState gil = py.GILState_Ensure();
+    int here = appliedHere(calls, captured);
+    if (here != 0) {
+        int status = here > 0 ? 0 : raised(calls, what);
+        py.GILState_Release(gil);
+        return status;
+    }
     py.IncRef(captured);
     Object *result = callWith(calls->apply, captured);
     int status = result ? 0 : raised(calls, what);

@@ -43,9 +43,12 @@ int modelStep(ModelCalls *calls, double currentTime, double stepSize, const char
 
 /* The FMU state in memory (Model.captured): ``*captured`` a new reference to the model's captured
    state, 0; 3 (Error) with nothing captured where the model cannot save its state and said why;
-   4 (Fatal) if it raised. ``function`` names the call for the refusal's message. */
+   4 (Fatal) if it raised. ``function`` names the call for the refusal's message. The values of
+   Model.native_state's names are taken from the instance's __dict__ here where each is a number,
+   a text, None or a tuple of them; for anything else the model decides, and refuses by name. */
 int modelCapture(ModelCalls *calls, const char *function, void **captured, const char *what);
-/* The model takes back a state captured by an instance of this FMU (Model.applied): 0, or Fatal. */
+/* The model takes back a state captured by an instance of this FMU (Model.applied, done here for
+   Model.native_state's names): 0, or Fatal. */
 int modelApply(ModelCalls *calls, void *captured, const char *what);
 /* The text Model.snapshot gives for a captured state (for serializing it), malloc'd; NULL if it
    cannot be had. */
