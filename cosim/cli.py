@@ -12,7 +12,7 @@ from .commands.common import RESULTS, apply_overrides, checked, load_system, pro
 from .commands.fmus import command_fmus, version
 from .commands.studies import command_identify, command_montecarlo, command_sweep, command_tune
 from .engine.master import ALGORITHMS
-from .paper import project_fmus, runner
+from .paper import drawing, project_fmus, runner
 from .studies.study import StudyStopped
 from .system import ConfigurationError
 from .text import EscapingStream, shown
@@ -39,6 +39,16 @@ def _real_time(args):
 
 def command_run(args):
     real_time = _real_time(args)
+    # one figure in this process: matplotlib is imported by a process of its own, beside the run
+    plot = False if args.no_plot else drawing.Drawer()
+    try:
+        return _run(args, real_time, plot)
+    finally:
+        if plot:
+            plot.cancel()  # nothing if it has drawn
+
+
+def _run(args, real_time, plot):
     system, base_dir = load_system(args)
     apply_overrides(system, args, base_dir)
     out = args.out or results_folder(system.name, args.system or scenario.file(args.scenario))
@@ -52,7 +62,7 @@ def command_run(args):
     try:
         summary = runner.run(system, out, args.algorithm, base_dir, progress=progress if sys.stderr.isatty() else None,
                              real_time=real_time, lenient=args.lenient, warn=warn, save_state=args.save_state,
-                             from_state=args.from_state, plot=not args.no_plot)
+                             from_state=args.from_state, plot=plot)
     except BaseException:
         if watcher is not None:  # the run did not end: nothing will tell the watcher
             watcher.terminate()

@@ -1,6 +1,7 @@
-"""plot.png drawn in a process of its own, started as a run starts: matplotlib's import (0.4 to
-0.7 s, more than a 20 s crane run itself) goes on beside the run, on another core, and only the
-drawing is left when the run ends. Where no process can be started, the figure is drawn here.
+"""plot.png drawn in a process of its own, started as ``crane-cosim run`` starts: matplotlib's
+import (0.4 to 0.7 s, more than a 20 s crane run itself) goes on beside the run, on another core,
+and only the drawing is left when the run ends. Where no process can be started, the figure is
+drawn here. (A process that draws many figures, the report's, imports matplotlib once itself.)
 
     python -m cosim.paper.drawing    # what a Drawer starts: it reads one job from stdin
 """
@@ -49,8 +50,8 @@ class Drawer:
         sys.stderr.write(said)  # matplotlib's warnings, as a figure drawn here would give them
 
     def cancel(self):
-        """End the process without a figure (the run failed)."""
-        if self._process is not None:
+        """End the process without a figure (the run failed); nothing once it has drawn."""
+        if self._process is not None and self._process.returncode is None:
             self._process.kill()
             self._process.wait()
             self._process.stdin.close()

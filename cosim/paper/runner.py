@@ -11,7 +11,7 @@ from ..engine import recording, states
 from ..engine.master import Master, StepFailure
 from ..engine.recording import CsvRecorder
 from ..system import ConfigurationError
-from . import drawing, metrics
+from . import drawing, metrics, plots
 
 
 class RunFailed(RuntimeError):
@@ -75,7 +75,8 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
         lenient=False, warn=None, save_state=None, from_state=None, plot=True):
     """Run ``system`` and write its results into ``out_dir``; returns the metrics (or None when the
     system declares no metric roles). ``plot``: draw plot.png too (matplotlib: about 1 s of CPU,
-    more than a 20 s crane run itself).
+    more than a 20 s crane run itself, the first time in a process), or a ``drawing.Drawer`` to
+    draw it in its process, which imported matplotlib while this one ran.
 
     ``save_state`` ("T=FILE") writes every component's FMU state at time T [s] into FILE;
     ``from_state`` (a FILE so written, for the same system) starts the run there, and the rows and
@@ -104,19 +105,11 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     settings = _settings(system, master, algorithm, command)
     # how the run is made, before its first row: a watcher (crane-cosim watch) reads it
     (out_dir / "run.json").write_text(json.dumps(settings, indent=2) + "\n")
-    # matplotlib's import in a process of its own, beside the run (cosim/paper/drawing.py)
-    drawer = drawing.Drawer() if plot else None
-    try:
-        summary = _recorded(master, system, out_dir, settings, roles, progress, saving, starting, drawer)
-    except BaseException:
-        if drawer:
-            drawer.cancel()
-        raise
-    return summary
+    return _recorded(master, system, out_dir, settings, roles, progress, saving, starting, plot)
 
 
-def _recorded(master, system, out_dir, settings, roles, progress, saving, starting, drawer):
-    """The run into results.csv, then metrics.json and (``drawer``) plot.png; the metrics."""
+def _recorded(master, system, out_dir, settings, roles, progress, saving, starting, plot):
+    """The run into results.csv, then metrics.json and (``plot``) plot.png; the metrics."""
     results_path = out_dir / "results.csv"
     with CsvRecorder(results_path, master.columns()) as recorder:
         try:
@@ -139,6 +132,7 @@ def _recorded(master, system, out_dir, settings, roles, progress, saving, starti
         # an FMU ended the simulation (fmi2Terminated): a normal end, at its time
         summary = {**(summary or {}), "ended": {"component": master.ended[0], "time": master.ended[1]}}
     (out_dir / "metrics.json").write_text(json.dumps({**(summary or {}), "settings": settings}, indent=2) + "\n")
-    if drawer:
-        drawer.draw(results, roles, system.name, system.description, out_dir / "plot.png", master.column_types())
+    if plot:
+        draw = plot.draw if isinstance(plot, drawing.Drawer) else plots.run_plot
+        draw(results, roles, system.name, system.description, out_dir / "plot.png", master.column_types())
     return summary

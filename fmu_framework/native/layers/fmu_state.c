@@ -227,9 +227,12 @@ const char *snapshotDeserialize(const unsigned char *bytes, size_t size, int fmi
     if (!text) return "no memory for the FMU state";
     memcpy(text, bytes + HEADER_BYTES, (size_t)length);
     text[length] = '\0';
-    Snapshot *made = snapshotNew(fmi, token, integers, reals, text);
-    free(text);
-    if (!made) return "no memory for the FMU state";
+    Snapshot *made = snapshotOf(fmi, token, integers, reals);
+    if (!made) {
+        free(text);
+        return "no memory for the FMU state";
+    }
+    snapshotTake(made, text); /* the text read, not a copy of it */
     *snapshot = made;
     return NULL;
 }
