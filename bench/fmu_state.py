@@ -2,11 +2,12 @@
 get/set pair and a serialize/deserialize pair cost, through fmpy, FMI 2.0 and 3.0 side by side.
 
     pip install -e '.[test]'
-    python bench/fmu_state.py [--pairs 2000]
+    python bench/fmu_state.py [--pairs 2000] [--rounds 7]
 
 It builds the FMUs into a temporary folder, initializes each, takes ten steps, then times
---pairs cycles of get, set and free (and of serialize and deserialize); it prints the median of
-five rounds per pair in microseconds. The figures belong to the machine that measured them.
+--pairs cycles of get, set and free (and of serialize and deserialize), every FMU once a round,
+--rounds rounds in turn; it prints the median and the least of the rounds per pair in
+microseconds. The figures belong to the machine that measured them.
 """
 import argparse
 import statistics
@@ -28,7 +29,7 @@ MODELS = ("CranePlant", "CraneController", "EnergyController", "Trajectory44", "
 
 
 def measure(unit, pairs):
-    """(serialized bytes, us per get/set/free, us per serialize/deserialize/free)."""
+    """One round of a unit: (us per get/set/free, us per serialize/deserialize/free)."""
     v3 = unit.fmi == "3"
     get, put, free = (("getFMUState", "setFMUState", "freeFMUState") if v3 else
                       ("getFMUstate", "setFMUstate", "freeFMUstate"))
@@ -36,42 +37,62 @@ def measure(unit, pairs):
         ("serializeFMUstate", "deSerializeFMUstate")
     slave = unit.slave
     state = getattr(slave, get)()
-    data = bytes(getattr(slave, serialize)(state))
-    rounds = {"get/set": [], "serialize": []}
-    for _ in range(5):
-        start = time.perf_counter()
-        for _ in range(pairs):
-            saved = getattr(slave, get)()
-            getattr(slave, put)(saved)
-            getattr(slave, free)(saved)
-        rounds["get/set"].append((time.perf_counter() - start) / pairs * 1e6)
-        start = time.perf_counter()
-        for _ in range(pairs):
-            getattr(slave, free)(getattr(slave, deserialize)(bytes(getattr(slave, serialize)(state))))
-        rounds["serialize"].append((time.perf_counter() - start) / pairs * 1e6)
+    start = time.perf_counter()
+    for _ in range(pairs):
+        saved = getattr(slave, get)()
+        getattr(slave, put)(saved)
+        getattr(slave, free)(saved)
+    pair = (time.perf_counter() - start) / pairs * 1e6
+    start = time.perf_counter()
+    for _ in range(pairs):
+        getattr(slave, free)(getattr(slave, deserialize)(bytes(getattr(slave, serialize)(state))))
+    serialized = (time.perf_counter() - start) / pairs * 1e6
     getattr(slave, free)(state)
-    return len(data), statistics.median(rounds["get/set"]), statistics.median(rounds["serialize"])
+    return pair, serialized
+
+
+def _size(unit):
+    v3 = unit.fmi == "3"
+    slave = unit.slave
+    state = slave.getFMUState() if v3 else slave.getFMUstate()
+    size = len(bytes(slave.serializeFMUState(state) if v3 else slave.serializeFMUstate(state)))
+    (slave.freeFMUState if v3 else slave.freeFMUstate)(state)
+    return size
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pairs", type=int, default=2000)
+    parser.add_argument("--rounds", type=int, default=7)
     args = parser.parse_args()
     if args.pairs < 1:
         parser.error(f"--pairs must be at least 1, not {args.pairs}")
+    if args.rounds < 3:
+        parser.error(f"--rounds must be at least 3 (the figures are medians and minima), not {args.rounds}")
     print(host.describe())
-    print("| FMU | FMI | serialized state | get + set + free | serialize + deserialize + free |\n|---|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="bench_fmu_state_") as scratch:
+        units = []
         for fmi in ("2", "3"):
-            built = build_fmus.build_all(scratch, MODELS, log=lambda line: None, fmi=fmi)
+            built = build_fmus.build_all(Path(scratch) / fmi, MODELS, log=lambda line: None, fmi=fmi)
             for model in MODELS:
                 unit = Unit(built[model], model.lower())
                 unit.start()
                 for k in range(10):
                     unit.step(k)
-                size, pair, serialized = measure(unit, args.pairs)
-                unit.slave.freeInstance()
-                print(f"| {model} | {fmi}.0 | {size} B | {pair:.1f} us | {serialized:.1f} us |", flush=True)
+                units.append((model, fmi, unit))
+        # every unit once a round, the rounds in turn: a slow spell of the machine hits all alike
+        found = {id(unit): [] for _, _, unit in units}
+        for r in range(args.rounds):
+            for _, _, unit in units:
+                found[id(unit)].append(measure(unit, args.pairs))
+            print(f"  round {r + 1} of {args.rounds} done", file=sys.stderr)
+        print("| FMU | FMI | serialized state | get + set + free, median (min) | serialize + deserialize + free, "
+              "median (min) |\n|---|---|---|---|---|")
+        for model, fmi, unit in units:
+            pairs, serialized = zip(*found[id(unit)])
+            print(f"| {model} | {fmi}.0 | {_size(unit)} B | {statistics.median(pairs):.1f} us ({min(pairs):.1f}) | "
+                  f"{statistics.median(serialized):.1f} us ({min(serialized):.1f}) |", flush=True)
+            unit.slave.freeInstance()
 
 
 if __name__ == "__main__":
