@@ -7,9 +7,11 @@ get/set pair and a serialize/deserialize pair cost, through fmpy, FMI 2.0 and 3.
 It builds the FMUs into a temporary folder, initializes each, takes ten steps, then times
 --pairs cycles of get, set and free (and of serialize and deserialize), every FMU once a round,
 --rounds rounds in turn; it prints the median and the least of the rounds per pair in
-microseconds. The figures belong to the machine that measured them.
+microseconds, and the serialize pair once more with the FMU's functions called directly (what
+fmpy's wrappers add apart). The figures belong to the machine that measured them.
 """
 import argparse
+import ctypes
 import statistics
 import sys
 import tempfile
@@ -47,8 +49,35 @@ def measure(unit, pairs):
     for _ in range(pairs):
         getattr(slave, free)(getattr(slave, deserialize)(bytes(getattr(slave, serialize)(state))))
     serialized = (time.perf_counter() - start) / pairs * 1e6
+    own = _own_serialize(unit, state, pairs)
     getattr(slave, free)(state)
-    return pair, serialized
+    return pair, serialized, own
+
+
+def _own_serialize(unit, state, pairs):
+    """us per size + serialize + deserialize + free of ``state`` with the FMU's functions called
+    through ctypes prototypes of their own and buffers made once: the FMU's cost without fmpy's
+    wrappers (FMI 3.0's cast each buffer to a pointer, 2 us a cast)."""
+    v3 = unit.fmi == "3"
+    names = (("SerializedFMUStateSize", "SerializeFMUState", "DeserializeFMUState", "FreeFMUState") if v3 else
+             ("SerializedFMUstateSize", "SerializeFMUstate", "DeSerializeFMUstate", "FreeFMUstate"))
+    pointer, size_p = ctypes.c_void_p, ctypes.POINTER(ctypes.c_size_t)
+    prototypes = (ctypes.CFUNCTYPE(ctypes.c_int, pointer, pointer, size_p),
+                  ctypes.CFUNCTYPE(ctypes.c_int, pointer, pointer, ctypes.c_char_p, ctypes.c_size_t),
+                  ctypes.CFUNCTYPE(ctypes.c_int, pointer, ctypes.c_char_p, ctypes.c_size_t, ctypes.POINTER(pointer)),
+                  ctypes.CFUNCTYPE(ctypes.c_int, pointer, ctypes.POINTER(pointer)))
+    size_of, serialize, deserialize, free = (prototype((("fmi3" if v3 else "fmi2") + name, unit.slave.dll))
+                                             for prototype, name in zip(prototypes, names))
+    component, size, made = unit.slave.component, ctypes.c_size_t(), pointer()
+    size_of(component, state, ctypes.byref(size))
+    buffer, at_size, at_made = ctypes.create_string_buffer(size.value), ctypes.byref(size), ctypes.byref(made)
+    start = time.perf_counter()
+    for _ in range(pairs):
+        size_of(component, state, at_size)
+        serialize(component, state, buffer, size.value)
+        deserialize(component, buffer, size.value, at_made)
+        free(component, at_made)
+    return (time.perf_counter() - start) / pairs * 1e6
 
 
 def _size(unit):
@@ -87,11 +116,12 @@ def main():
                 found[id(unit)].append(measure(unit, args.pairs))
             print(f"  round {r + 1} of {args.rounds} done", file=sys.stderr)
         print("| FMU | FMI | serialized state | get + set + free, median (min) | serialize + deserialize + free, "
-              "median (min) |\n|---|---|---|---|---|")
+              "median (min) | the same, the FMU's own (ctypes) |\n|---|---|---|---|---|---|")
         for model, fmi, unit in units:
-            pairs, serialized = zip(*found[id(unit)])
+            pairs, serialized, own = zip(*found[id(unit)])
             print(f"| {model} | {fmi}.0 | {_size(unit)} B | {statistics.median(pairs):.1f} us ({min(pairs):.1f}) | "
-                  f"{statistics.median(serialized):.1f} us ({min(serialized):.1f}) |", flush=True)
+                  f"{statistics.median(serialized):.1f} us ({min(serialized):.1f}) | "
+                  f"{statistics.median(own):.1f} us ({min(own):.1f}) |", flush=True)
             unit.slave.freeInstance()
 
 
