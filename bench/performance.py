@@ -182,17 +182,24 @@ def _long_run_section(say, repeats, scratch, steps=400_000, h=0.001):
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
-    whole, half, cpu, own = [], [], [], []
+    def master_cost():
+        return (_ours_cheap(fmu, 2 * 5000, h, scratch / "own.csv") - _ours_cheap(fmu, 5000, h, scratch / "own.csv")) / 5000
+
+    # the master's own cost measured right before and after each command: this machine's speed
+    # drifts within minutes, and a ratio of figures taken minutes apart shows the drift
+    whole, half, cpu, own, ratios = [], [], [], [], []
     for k in range(repeats):
+        before = master_cost()
         wall, used = command(steps)
+        after = master_cost()
         whole.append(wall / steps)
         cpu.append(used / steps)
+        own.extend((before, after))
+        ratios.append(wall / steps / ((before + after) / 2))
         half.append(command(steps // 2)[0])
-        own.append((_ours_cheap(fmu, 2 * 5000, h, scratch / "own.csv") - _ours_cheap(fmu, 5000, h, scratch / "own.csv"))
-                   / 5000)
         print(f"  long run: repeat {k + 1} of {repeats} done", file=sys.stderr)
     master = statistics.median(own)
-    ratio = statistics.median(whole) / master
+    ratio = statistics.median(ratios)
     beyond = (statistics.median(whole) * steps - statistics.median(half)) / (steps - steps // 2)
     say(f"## 7. A long run's whole command: crane-cosim run of tests/all_types (C) for {steps} steps of "
         f"{h * 1e3:g} ms, medians of {repeats}")
@@ -200,15 +207,16 @@ def _long_run_section(say, repeats, scratch, steps=400_000, h=0.001):
     say("| | per step [us] | / the master's own |")
     say("|---|---|---|")
     say(f"| the whole command (start, run, results.csv, metrics, plot.png), wall | {statistics.median(whole) * 1e6:.2f} | "
-        f"{ratio:.2f} |")
+        f"{statistics.median(whole) / master:.2f} |")
     say(f"| the whole command, CPU of all its processes | {statistics.median(cpu) * 1e6:.2f} | "
         f"{statistics.median(cpu) / master:.2f} |")
     say(f"| the command's steps beyond its start ({steps // 2} to {steps} steps), wall | {beyond * 1e6:.2f} | "
         f"{beyond / master:.2f} |")
     say(f"| the master's own cost (section 5's crane-cosim way) | {master * 1e6:.2f} | 1.00 |")
     say()
-    say(f"Ratio {ratio:.2f}; target <= 1.5: {'yes' if ratio <= 1.5 else 'no'}. The start (Python, imports, the FMU, "
-        f"the figure's drawing) is {(statistics.median(whole) * steps - beyond * steps):.2f} s.")
+    say(f"Ratio (the median of each repeat's command over the master's own cost around it) {ratio:.2f}, "
+        f"{min(ratios):.2f} to {max(ratios):.2f}; target <= 1.5: {'yes' if ratio <= 1.5 else 'no'}. The start "
+        f"(Python, imports, the FMU, the figure's drawing) is {(statistics.median(whole) * steps - beyond * steps):.2f} s.")
     say()
 
 
