@@ -105,11 +105,6 @@ def run(system, out_dir, algorithm="gauss-seidel", base_dir=".", progress=None, 
     settings = _settings(system, master, algorithm, command)
     # how the run is made, before its first row: a watcher (crane-cosim watch) reads it
     (out_dir / "run.json").write_text(json.dumps(settings, indent=2) + "\n")
-    return _recorded(master, system, out_dir, settings, roles, progress, saving, starting, plot)
-
-
-def _recorded(master, system, out_dir, settings, roles, progress, saving, starting, plot):
-    """The run into results.csv, then metrics.json and (``plot``) plot.png; the metrics."""
     results_path = out_dir / "results.csv"
     with CsvRecorder(results_path, master.columns()) as recorder:
         try:
